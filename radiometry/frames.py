@@ -4,6 +4,10 @@ Conventions (pbrt-v4, Mitsuba 3): directions are float64 arrays of shape
 ``(..., 3)``; in the local frame the surface normal is +z, the tangent +x and
 the bitangent +y; both ``wo`` and ``wi`` point away from the surface.
 
+The per-sample operations (dot products, normalization, frame construction
+and change of basis, half vectors) run as compiled kernels over ``(M, 3)``
+rows; see :func:`radiometry.validation.as_rows` for how inputs are broadcast.
+
 References
 ----------
 Duff, Burgess, Christensen, Hery, Kensler, Liani, Villemin (2017),
@@ -13,11 +17,13 @@ Pharr, Jakob, Humphreys (2023), *Physically Based Rendering*, 4th ed., 3.8.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from .validation import as_directions
+from .jit import kernel
+from .validation import as_directions, as_rows
 
 __all__ = [
     "Frame",
@@ -37,15 +43,74 @@ __all__ = [
 ]
 
 
+def _shaped(out: np.ndarray, lead: tuple[int, ...]):
+    """Kernel output ``(M, ...)`` reshaped to ``lead + (...)``; a numpy scalar for ``lead = ()``."""
+    out = out.reshape(lead + out.shape[1:])
+    return out[()] if out.ndim == 0 else out
+
+
 def dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Dot product over the last axis: ``(..., 3), (..., 3) -> (...)``."""
-    return np.einsum("...i,...i->...", a, b)
+    lead, (a, b) = as_rows(a, b)
+    out = np.empty(math.prod(lead))
+    _dot_rows(a, b, out)
+    return _shaped(out, lead)
+
+
+@kernel(inline="always")
+def _row_dot(a, i, b, j):
+    """``a[i] . b[j]`` of rows of length d, summed as numpy's ``einsum`` sums.
+
+    einsum accumulates even and odd components in separate SIMD lanes and
+    adds the lanes last: ``(a0 b0 + a2 b2) + a1 b1`` for d = 3. Summing in
+    the same order keeps the kernels bit-identical to the numpy code they
+    replaced.
+    """
+    if a.shape[1] == 3:
+        return _dot3(a[i, 0], a[i, 1], a[i, 2], b[j, 0], b[j, 1], b[j, 2])
+    even = 0.0
+    odd = 0.0
+    for k in range(0, a.shape[1], 2):
+        even += a[i, k] * b[j, k]
+    for k in range(1, a.shape[1], 2):
+        odd += a[i, k] * b[j, k]
+    return even + odd
+
+
+@kernel(inline="always")
+def _dot3(ax, ay, az, bx, by, bz):
+    """``a . b`` of 3-vectors in :func:`_row_dot`'s order.
+
+    einsum's lanes start at +0.0, so a sum of -0.0 products is +0.0 there too.
+    """
+    return ((0.0 + ax * bx) + az * bz) + (0.0 + ay * by)
+
+
+@kernel
+def _dot_rows(a, b, out):
+    """``out[i] = a[i] . b[i]`` for rows ``(M, d)`` or one row ``(1, d)`` reused for all."""
+    sa = 1 if a.shape[0] > 1 else 0
+    sb = 1 if b.shape[0] > 1 else 0
+    for i in range(out.shape[0]):
+        out[i] = _row_dot(a, i * sa, b, i * sb)
 
 
 def normalize(v: np.ndarray) -> np.ndarray:
     """Unit vectors along ``v`` ``(..., 3)``; zero vectors stay zero."""
-    n = np.sqrt(dot(v, v))
-    return v / np.where(n > 0, n, 1.0)[..., None]
+    lead, (v,) = as_rows(v)
+    out = np.empty_like(v)
+    _normalize_rows(v, out)
+    return out.reshape(lead + out.shape[1:])
+
+
+@kernel
+def _normalize_rows(v, out):
+    """``out[i] = v[i] / |v[i]|`` for rows ``(M, d)``; a zero (or NaN) row is copied."""
+    for i in range(v.shape[0]):
+        n = math.sqrt(_row_dot(v, i, v, i))
+        n = n if n > 0.0 else 1.0
+        for k in range(v.shape[1]):
+            out[i, k] = v[i, k] / n
 
 
 def coordinate_system(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -69,14 +134,66 @@ def coordinate_system(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     ----------
     Duff et al. (2017), "Building an Orthonormal Basis, Revisited", Listing 3.
     """
-    n = np.asarray(n, dtype=np.float64)
-    x, y, z = n[..., 0], n[..., 1], n[..., 2]
-    sign = np.where(z >= 0.0, 1.0, -1.0)
-    a = -1.0 / (sign + z)
-    b = x * y * a
-    s = np.stack([1.0 + sign * x * x * a, sign * b, -sign * x], axis=-1)
-    t = np.stack([b, sign + y * y * a, -y], axis=-1)
+    lead, (n,) = as_rows(n, dims=3)
+    s, t = _basis(n, _NO_TANGENT)
+    return s.reshape(lead + (3,)), t.reshape(lead + (3,))
+
+
+# A zero tangent hint has no projection, so _frame_rows takes the Duff basis.
+_NO_TANGENT = np.zeros((1, 3))
+# The relative bound of _frame_rows at the floor of the hint's squared length.
+_MIN_PLEN2 = 1e-12 * 1e-300
+
+
+def _basis(n: np.ndarray, tangent: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``s, t`` (M, 3) for rows ``n`` (M, 3) and tangent hints (M, 3) or (1, 3)."""
+    s = np.empty_like(n)
+    t = np.empty_like(n)
+    _frame_rows(n, tangent, s, t)
     return s, t
+
+
+@kernel
+def _frame_rows(n, tangent, s, t):
+    """Tangent ``s`` and bitangent ``t`` of unit normals, from a tangent hint if it has one.
+
+    Gram-Schmidt ``s = normalize(tangent - (tangent . n) n)``, ``t = n x s``
+    where the projected hint is longer than 1e-6 of the hint (relative
+    squared length 1e-12; NaN and inf hints fail the test); elsewhere the
+    basis of Duff et al. (2017), Listing 3.
+
+    Parameters
+    ----------
+    n : (M, 3) float64
+        Unit normals.
+    tangent : (M, 3) or (1, 3) float64
+        Hints, any length; a single row serves every normal.
+    s, t : (M, 3) float64
+        Output.
+    """
+    st = 1 if tangent.shape[0] > 1 else 0
+    for i in range(n.shape[0]):
+        x, y, z = n[i, 0], n[i, 1], n[i, 2]
+        tx, ty, tz = tangent[i * st, 0], tangent[i * st, 1], tangent[i * st, 2]
+        tn = _dot3(tx, ty, tz, x, y, z)
+        px, py, pz = tx - tn * x, ty - tn * y, tz - tn * z
+        plen2 = _dot3(px, py, pz, px, py, pz)
+        tlen2 = _dot3(tx, ty, tz, tx, ty, tz)
+        # Below this relative length the projected hint is dominated by
+        # rounding. The floor's bound is a constant: computing the subnormal
+        # 1e-12 * 1e-300 per row (zero hints) takes a microcode assist.
+        bound = _MIN_PLEN2 if tlen2 < 1e-300 else 1e-12 * tlen2
+        if plen2 > bound:
+            p = math.sqrt(plen2)
+            sx, sy, sz = px / p, py / p, pz / p
+            s[i, 0], s[i, 1], s[i, 2] = sx, sy, sz
+            t[i, 0], t[i, 1], t[i, 2] = y * sz - z * sy, z * sx - x * sz, x * sy - y * sx
+        else:
+            sign = 1.0 if z >= 0.0 else -1.0
+            a = -1.0 / (sign + z)
+            b = x * y * a
+            s[i, 0], s[i, 1], s[i, 2] = 1.0 + sign * x * x * a, sign * b, -sign * x
+            t[i, 0], t[i, 1], t[i, 2] = b, sign + y * y * a, -y
 
 
 @dataclass(frozen=True, eq=False)
@@ -97,8 +214,9 @@ class Frame:
     def from_normal(cls, normal) -> "Frame":
         """A frame about ``normal`` ``(..., 3)`` (normalized here; zero rejected)."""
         n = as_directions("normal", normal)
-        s, t = coordinate_system(n)
-        return cls(s, t, n)
+        _, (rows,) = as_rows(n)
+        s, t = _basis(rows, _NO_TANGENT)
+        return cls(s.reshape(n.shape), t.reshape(n.shape), n)
 
     @classmethod
     def from_normal_tangent(cls, normal, tangent) -> "Frame":
@@ -116,27 +234,52 @@ class Frame:
             where no tangent is known.
         """
         n = as_directions("normal", normal)
-        tangent = np.asarray(tangent, dtype=np.float64)
-        n, tangent = np.broadcast_arrays(n, tangent)
-        s0, t0 = coordinate_system(n)
-        proj = tangent - dot(tangent, n)[..., None] * n
-        plen2 = dot(proj, proj)
-        tlen2 = dot(tangent, tangent)
-        # Below this relative length the projected hint is dominated by rounding.
-        ok = plen2 > 1e-12 * np.maximum(tlen2, 1e-300)
-        s = np.where(ok[..., None], normalize(proj), s0)
-        t = np.where(ok[..., None], np.cross(n, s), t0)
-        return cls(s, t, n)
+        lead, (rows, hint) = as_rows(n, tangent, dims=3)
+        m = math.prod(lead)
+        if rows.shape[0] != m:
+            # One normal for many hints: the frame stores a normal per point.
+            rows = np.repeat(rows, m, axis=0)
+        s, t = _basis(rows, hint)
+        shape = lead + (3,)
+        return cls(s.reshape(shape), t.reshape(shape), rows.reshape(shape))
 
     def to_local(self, v: np.ndarray) -> np.ndarray:
         """World vectors ``(..., 3)`` expressed in this frame."""
-        return np.stack([dot(v, self.s), dot(v, self.t), dot(v, self.n)], axis=-1)
+        lead, rows = as_rows(v, self.s, self.t, self.n, dims=3)
+        out = np.empty((math.prod(lead), 3))
+        _to_local_rows(*rows, out)
+        return out.reshape(lead + (3,))
 
     def to_world(self, v: np.ndarray) -> np.ndarray:
         """Local vectors ``(..., 3)`` expressed in world coordinates."""
-        return (
-            v[..., 0:1] * self.s + v[..., 1:2] * self.t + v[..., 2:3] * self.n
-        )
+        lead, rows = as_rows(v, self.s, self.t, self.n, dims=3)
+        out = np.empty((math.prod(lead), 3))
+        _to_world_rows(*rows, out)
+        return out.reshape(lead + (3,))
+
+
+@kernel
+def _to_local_rows(v, s, t, n, out):
+    """``out[i] = (v.s, v.t, v.n)`` per row; each input (M, 3) or one row (1, 3)."""
+    sv, ss = (1 if v.shape[0] > 1 else 0), (1 if s.shape[0] > 1 else 0)
+    st, sn = (1 if t.shape[0] > 1 else 0), (1 if n.shape[0] > 1 else 0)
+    for i in range(out.shape[0]):
+        iv, i_s, it, i_n = i * sv, i * ss, i * st, i * sn
+        out[i, 0] = _row_dot(v, iv, s, i_s)
+        out[i, 1] = _row_dot(v, iv, t, it)
+        out[i, 2] = _row_dot(v, iv, n, i_n)
+
+
+@kernel
+def _to_world_rows(v, s, t, n, out):
+    """``out[i] = v_x s + v_y t + v_z n`` per row; each input (M, 3) or one row (1, 3)."""
+    sv, ss = (1 if v.shape[0] > 1 else 0), (1 if s.shape[0] > 1 else 0)
+    st, sn = (1 if t.shape[0] > 1 else 0), (1 if n.shape[0] > 1 else 0)
+    for i in range(out.shape[0]):
+        iv, i_s, it, i_n = i * sv, i * ss, i * st, i * sn
+        x, y, z = v[iv, 0], v[iv, 1], v[iv, 2]
+        for k in range(3):
+            out[i, k] = x * s[i_s, k] + y * t[it, k] + z * n[i_n, k]
 
 
 def cos_theta(w: np.ndarray) -> np.ndarray:
@@ -217,10 +360,28 @@ def half_vector(wo: np.ndarray, wi: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     h : (..., 3) float
     valid : (...) bool
     """
-    h = wo + wi
-    n2 = dot(h, h)
-    # |wo + wi|^2 = 2 + 2 cos(angle); 1e-24 keeps h accurate to ~1e-4 relative.
-    valid = n2 > 1e-24
-    safe = np.where(valid, np.sqrt(np.where(valid, n2, 1.0)), 1.0)
-    h = np.where(valid[..., None], h / safe[..., None], np.array([0.0, 0.0, 1.0]))
-    return h, valid
+    lead, (wo, wi) = as_rows(wo, wi, dims=3)
+    m = math.prod(lead)
+    h = np.empty((m, 3))
+    valid = np.empty(m, dtype=np.bool_)
+    _half_rows(wo, wi, h, valid)
+    return h.reshape(lead + (3,)), _shaped(valid, lead)
+
+
+@kernel
+def _half_rows(wo, wi, h, valid):
+    """Half vectors ``h`` (M, 3) and their ``valid`` mask (M,) of rows (M, 3) or (1, 3)."""
+    so = 1 if wo.shape[0] > 1 else 0
+    si = 1 if wi.shape[0] > 1 else 0
+    for i in range(h.shape[0]):
+        x = wo[i * so, 0] + wi[i * si, 0]
+        y = wo[i * so, 1] + wi[i * si, 1]
+        z = wo[i * so, 2] + wi[i * si, 2]
+        n2 = _dot3(x, y, z, x, y, z)
+        # |wo + wi|^2 = 2 + 2 cos(angle); 1e-24 keeps h accurate to ~1e-4 relative.
+        valid[i] = n2 > 1e-24
+        if valid[i]:
+            n = math.sqrt(n2)
+            h[i, 0], h[i, 1], h[i, 2] = x / n, y / n, z / n
+        else:
+            h[i, 0], h[i, 1], h[i, 2] = 0.0, 0.0, 1.0

@@ -6,6 +6,9 @@ density of the result with respect to the domain's measure (solid angle for
 directions, area for disks and triangles). The density is exact, so the
 chi-square tests of the lab can compare histograms against it.
 
+The warps and densities the estimators call per sample run as compiled
+kernels over rows ``(M, 2)`` or ``(M, 3)``.
+
 References
 ----------
 Shirley & Chiu (1997), "A Low Distortion Map Between Disk and Square",
@@ -15,7 +18,12 @@ Jakob et al., Mitsuba 3 ``warp.h``.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+
+from .jit import kernel
+from .validation import as_rows
 
 __all__ = [
     "split_unit",
@@ -38,9 +46,60 @@ _INV_2PI = 0.5 / np.pi
 _INV_4PI = 0.25 / np.pi
 
 
-def _unit_z_ok(v: np.ndarray) -> np.ndarray:
-    """Whether ``v`` is a unit vector (to 1e-6), the domain of direction pdfs."""
-    return np.abs(np.einsum("...i,...i->...", v, v) - 1.0) < 1e-6
+def _square_rows(u) -> tuple[tuple[int, ...], list[np.ndarray]]:
+    """Points ``u`` ``(..., >= 2)`` of the unit square as kernel rows ``(M, 2)``.
+
+    Components after the first two are ignored, as the warps always did.
+    """
+    u = np.asarray(u, dtype=np.float64)
+    if u.ndim == 0 or u.shape[-1] < 2:
+        raise ValueError(f"u must have shape (..., 2), got shape {u.shape}")
+    return as_rows(u[..., :2])
+
+
+@kernel(inline="always")
+def _max0(x):
+    """``np.maximum(x, 0.0)``: NaN propagates and -0.0 becomes 0.0."""
+    return x if x > 0.0 or x != x else 0.0
+
+
+def _direction_pdf(v, z_min, value, *, cosine: bool = False) -> np.ndarray:
+    """Density ``value`` (times ``max(cos θ, 0)`` if ``cosine``) on unit ``v``, ``v_z >= z_min``.
+
+    Parameters
+    ----------
+    v : (..., 3) float
+        Directions; those not of unit length (to 1e-6) are outside every domain.
+    z_min, value : float or (...) float
+        Broadcast against the leading axes of ``v``.
+
+    Returns
+    -------
+    (...) float, in 1/sr.
+    """
+    z_min = np.asarray(z_min, dtype=np.float64)[..., None]
+    value = np.asarray(value, dtype=np.float64)[..., None]
+    lead, (v, z_min, value) = as_rows(v, z_min, value, dims=(3, 1, 1))
+    out = np.empty(math.prod(lead))
+    _direction_pdf_rows(v, z_min, value, cosine, out)
+    return out.reshape(lead)
+
+
+@kernel
+def _direction_pdf_rows(v, z_min, value, cosine, out):
+    """The kernel of :func:`_direction_pdf`; ``z_min``, ``value`` are (M, 1) or (1, 1)."""
+    sz = 1 if z_min.shape[0] > 1 else 0
+    sv = 1 if value.shape[0] > 1 else 0
+    for i in range(out.shape[0]):
+        x, y, z = v[i, 0], v[i, 1], v[i, 2]
+        # |v|² summed in numpy einsum's order, as radiometry.frames.dot.
+        unit = abs((x * x + z * z) + y * y - 1.0) < 1e-6
+        if not (unit and z >= z_min[i * sz, 0]):
+            out[i] = 0.0
+        elif cosine:
+            out[i] = _max0(z) * value[i * sv, 0]
+        else:
+            out[i] = value[i * sv, 0]
 
 
 def square_to_uniform_disk_concentric(u: np.ndarray) -> np.ndarray:
@@ -48,16 +107,35 @@ def square_to_uniform_disk_concentric(u: np.ndarray) -> np.ndarray:
 
     Area preserving and continuous, so stratified points stay stratified.
     """
-    a = 2.0 * u[..., 0] - 1.0
-    b = 2.0 * u[..., 1] - 1.0
-    first = np.abs(a) > np.abs(b)
-    safe_a = np.where(a == 0.0, 1.0, a)
-    safe_b = np.where(b == 0.0, 1.0, b)
-    r = np.where(first, a, b)
-    phi = np.where(first, (np.pi / 4.0) * (b / safe_a), np.pi / 2.0 - (np.pi / 4.0) * (a / safe_b))
-    zero = (a == 0.0) & (b == 0.0)
-    r = np.where(zero, 0.0, r)
-    return np.stack([r * np.cos(phi), r * np.sin(phi)], axis=-1)
+    lead, (u,) = _square_rows(u)
+    out = np.empty((math.prod(lead), 2))
+    _concentric_rows(u, out)
+    return out.reshape(lead + (2,))
+
+
+@kernel
+def _concentric_rows(u, out):
+    """Concentric disk points of ``u`` (M, 2) into ``out`` (M, 2), or onto the hemisphere (M, 3).
+
+    The lift ``z = sqrt(1 - x² - y²)`` is Malley's method: it turns the
+    uniform disk density into the cosine-weighted hemisphere density.
+    """
+    for i in range(u.shape[0]):
+        a = 2.0 * u[i, 0] - 1.0
+        b = 2.0 * u[i, 1] - 1.0
+        if abs(a) > abs(b):
+            r = a
+            phi = (np.pi / 4.0) * (b / a)
+        else:
+            r = b
+            phi = np.pi / 2.0 - (np.pi / 4.0) * (a / (b if b != 0.0 else 1.0))
+        if a == 0.0 and b == 0.0:
+            r = 0.0
+        dx, dy = r * math.cos(phi), r * math.sin(phi)
+        out[i, 0], out[i, 1] = dx, dy
+        if out.shape[1] == 3:
+            z2 = 1.0 - dx * dx - dy * dy
+            out[i, 2] = math.sqrt(_max0(z2))
 
 
 def square_to_uniform_disk_concentric_pdf(p: np.ndarray) -> np.ndarray:
@@ -66,31 +144,58 @@ def square_to_uniform_disk_concentric_pdf(p: np.ndarray) -> np.ndarray:
     return np.where(r2 <= 1.0 + 1e-12, _INV_PI, 0.0)
 
 
+def _sphere_warp(u: np.ndarray, full: bool) -> np.ndarray:
+    """Uniform directions ``(..., 3)`` on the sphere (``full``) or the upper hemisphere."""
+    lead, (u,) = _square_rows(u)
+    out = np.empty((math.prod(lead), 3))
+    _sphere_rows(u, full, out)
+    return out.reshape(lead + (3,))
+
+
+@kernel
+def _sphere_rows(u, full, out):
+    """Archimedes' cylinder map of ``u`` (M, 2) to the sphere or the hemisphere z >= 0: (M, 3)."""
+    for i in range(u.shape[0]):
+        out[i, 0], out[i, 1], out[i, 2] = sphere_point(u[i, 0], u[i, 1], full)
+
+
+@kernel
+def sphere_point(u0, u1, full):
+    """One uniform direction ``(x, y, z)`` on the sphere (``full``) or the hemisphere z >= 0.
+
+    The scalar form of :func:`square_to_uniform_sphere` and
+    :func:`square_to_uniform_hemisphere`, for kernels that warp per sample.
+    """
+    if full:
+        z = 1.0 - 2.0 * u0
+        # sin² θ from 4u(1-u) rather than 1 - z², exact near both poles.
+        r2 = 4.0 * u0 * (1.0 - u0)
+    else:
+        z = u0
+        r2 = (1.0 - z) * (1.0 + z)
+    r = math.sqrt(_max0(r2))
+    phi = 2.0 * np.pi * u1
+    return r * math.cos(phi), r * math.sin(phi), z
+
+
 def square_to_uniform_sphere(u: np.ndarray) -> np.ndarray:
     """Uniform directions on the unit sphere (Archimedes' cylinder map)."""
-    z = 1.0 - 2.0 * u[..., 0]
-    # sin θ from 4u(1-u) rather than 1 - z², exact near both poles.
-    r = np.sqrt(np.maximum(4.0 * u[..., 0] * (1.0 - u[..., 0]), 0.0))
-    phi = 2.0 * np.pi * u[..., 1]
-    return np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=-1)
+    return _sphere_warp(u, True)
 
 
 def square_to_uniform_sphere_pdf(v: np.ndarray) -> np.ndarray:
     """Solid-angle density 1/(4π) on the sphere."""
-    return np.where(_unit_z_ok(v), _INV_4PI, 0.0)
+    return _direction_pdf(v, -np.inf, _INV_4PI)
 
 
 def square_to_uniform_hemisphere(u: np.ndarray) -> np.ndarray:
     """Uniform directions on the upper hemisphere z >= 0."""
-    z = u[..., 0]
-    r = np.sqrt(np.maximum((1.0 - z) * (1.0 + z), 0.0))
-    phi = 2.0 * np.pi * u[..., 1]
-    return np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=-1)
+    return _sphere_warp(u, False)
 
 
 def square_to_uniform_hemisphere_pdf(v: np.ndarray) -> np.ndarray:
     """Solid-angle density 1/(2π) on z >= 0, 0 below."""
-    return np.where((v[..., 2] >= 0.0) & _unit_z_ok(v), _INV_2PI, 0.0)
+    return _direction_pdf(v, 0.0, _INV_2PI)
 
 
 def square_to_cosine_hemisphere(u: np.ndarray) -> np.ndarray:
@@ -98,14 +203,15 @@ def square_to_cosine_hemisphere(u: np.ndarray) -> np.ndarray:
 
     A concentric disk point lifted to the hemisphere has density cos θ / π.
     """
-    d = square_to_uniform_disk_concentric(u)
-    z = np.sqrt(np.maximum(1.0 - d[..., 0] ** 2 - d[..., 1] ** 2, 0.0))
-    return np.concatenate([d, z[..., None]], axis=-1)
+    lead, (u,) = _square_rows(u)
+    out = np.empty((math.prod(lead), 3))
+    _concentric_rows(u, out)
+    return out.reshape(lead + (3,))
 
 
 def square_to_cosine_hemisphere_pdf(v: np.ndarray) -> np.ndarray:
     """Solid-angle density cos θ / π on z >= 0, 0 below."""
-    return np.where(_unit_z_ok(v), np.maximum(v[..., 2], 0.0) * _INV_PI, 0.0)
+    return _direction_pdf(v, -np.inf, _INV_PI, cosine=True)
 
 
 def square_to_uniform_cone(u: np.ndarray, cos_cutoff) -> np.ndarray:
@@ -128,8 +234,7 @@ def square_to_uniform_cone(u: np.ndarray, cos_cutoff) -> np.ndarray:
 def square_to_uniform_cone_pdf(v: np.ndarray, cos_cutoff) -> np.ndarray:
     """Solid-angle density 1 / (2π (1 − cos_cutoff)) inside the cone, 0 outside."""
     cos_cutoff = np.asarray(cos_cutoff, dtype=np.float64)
-    inside = (v[..., 2] >= cos_cutoff) & _unit_z_ok(v)
-    return np.where(inside, _INV_2PI / (1.0 - cos_cutoff), 0.0)
+    return _direction_pdf(v, cos_cutoff, _INV_2PI / (1.0 - cos_cutoff))
 
 
 def square_to_uniform_triangle(u: np.ndarray) -> np.ndarray:
@@ -159,8 +264,40 @@ def split_unit(u0: np.ndarray, p_first) -> tuple[np.ndarray, np.ndarray]:
     chosen branch, so one uniform number both chooses (a BRDF lobe, a light's
     half) and still drives the warp that follows (pbrt's sample remapping).
     """
-    first = u0 < p_first
-    # A subnormal p_first overflows u0 / p_first; the clip below bounds it anyway.
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        remapped = np.where(first, u0 / p_first, (u0 - p_first) / (1.0 - p_first))
-    return first, np.clip(np.nan_to_num(remapped), 0.0, np.nextafter(1.0, 0.0))
+    lead, (u0, p_first) = as_rows(
+        np.asarray(u0, dtype=np.float64)[..., None], np.asarray(p_first, dtype=np.float64)[..., None]
+    )
+    m = math.prod(lead)
+    first = np.empty(m, dtype=np.bool_)
+    remapped = np.empty(m)
+    _split_rows(u0, p_first, first, remapped)
+    if not lead:
+        return first[0], remapped[0]
+    return first.reshape(lead), remapped.reshape(lead)
+
+
+_BELOW_ONE = np.nextafter(1.0, 0.0)
+
+
+@kernel
+def _split_rows(u0, p_first, first, remapped):
+    """The kernel of :func:`split_unit`; ``u0``, ``p_first`` are (M, 1) or (1, 1), outputs (M,)."""
+    su = 1 if u0.shape[0] > 1 else 0
+    sp = 1 if p_first.shape[0] > 1 else 0
+    for i in range(first.shape[0]):
+        first[i], remapped[i] = split_point(u0[i * su, 0], p_first[i * sp, 0])
+
+
+@kernel
+def split_point(u, p):
+    """The scalar form of :func:`split_unit`: ``(u < p, u rescaled within its branch)``."""
+    first = u < p
+    # A subnormal p overflows u / p; the clamp below bounds it anyway.
+    r = u / p if first else (u - p) / (1.0 - p)
+    if r != r:
+        r = 0.0
+    if r < 0.0:
+        r = 0.0
+    if r > _BELOW_ONE:
+        r = _BELOW_ONE
+    return first, r

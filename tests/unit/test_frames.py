@@ -1,5 +1,7 @@
 """Frames: orthonormality on every normal, stable angles, reflection, half vectors."""
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -102,3 +104,30 @@ def test_half_vector_degenerate():
     h, valid = half_vector(wo, wo)
     assert valid.all()
     np.testing.assert_allclose(h, wo)
+
+
+def test_single_vectors_broadcast_against_batches():
+    # Kernels reuse a single row for every output row instead of copying it; the results
+    # must equal those of the explicitly broadcast inputs, also for read-only and
+    # warn-on-write (np.broadcast_arrays) operands.
+    rng = np.random.default_rng(3)
+    v = rng.normal(size=(50, 3))
+    one = Frame.from_normal_tangent([0.2, -0.3, 0.9], [1.0, 0.0, 0.0])
+    many = Frame(*(np.broadcast_to(x, v.shape).copy() for x in (one.s, one.t, one.n)))
+    np.testing.assert_array_equal(one.to_world(v), many.to_world(v))
+    np.testing.assert_array_equal(one.to_local(v), many.to_local(v))
+    f = Frame.from_normal_tangent(v, 0.0)
+    np.testing.assert_array_equal(f.s, Frame.from_normal(v).s)
+    f1 = Frame.from_normal_tangent(v[0], v[1:])
+    assert f1.n.shape == (49, 3)
+    f49 = Frame.from_normal_tangent(np.broadcast_to(v[0], (49, 3)), v[1:])
+    np.testing.assert_array_equal(f1.s, f49.s)
+    ro = v.copy()
+    ro.flags.writeable = False
+    a, b = np.broadcast_arrays(v[:1], v[0])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        np.testing.assert_array_equal(dot(ro, v[0]), dot(v, np.broadcast_to(v[0], v.shape).copy()))
+        assert dot(a, b).shape == (1,)
+        h, valid = half_vector(v[0], ro)
+        assert h.shape == (50, 3) and valid.shape == (50,)
