@@ -15,14 +15,21 @@ segment short of its target, by that bound plus a relative epsilon, so a
 target lying on a surface counts as visible.
 
 Batches larger than ``chunk`` rays are split into chunks, which bounds the
-temporary memory, and the chunks are spread over a thread pool: embreex
-4.4 releases the GIL while it traces and numpy releases it in the float64
-pre- and post-processing, so 2 threads trace 1.7-2x as fast as one
-(``experiments/bench_rays.py``). Rays are independent, so results are
-bit-identical for every thread count and chunk size. The float64 API costs
-13-20 % of raw embreex speed on one thread: the float64 inputs and outputs
-move twice the bytes of embreex's float32 ones, and directions are
-normalized and points moved into the unit scene in float64.
+temporary memory, and the chunks are spread over a thread pool. Each chunk
+makes three steps: a compiled kernel (:mod:`radiometry.jit`) validates the
+float64 rays and turns them into float32 rays of the unit scene in one
+pass, Embree traces them, and a second kernel turns Embree's float32
+results into the float64 outputs. embreex 4.4 and the kernels release the
+GIL, so all three steps run in parallel threads. Rays are independent, so
+results are bit-identical for every thread count and chunk size.
+
+On one thread the float64 API runs at 0.87-0.96x raw embreex speed for
+closest hits and 0.90-0.94x for occlusion; on two threads at 1.6-1.8x raw
+single-thread speed, against 1.75-1.9x for raw embreex on two
+(``experiments/bench_rays.py``, a 2-core machine). What remains is mostly
+memory traffic: the float64/int64 hit records take 64 bytes per ray
+(embreex's 32), which the OS also zeroes on first touch, and the float64
+rays 48 bytes (embreex's 24), read once by the kernel.
 
 References
 ----------
@@ -34,6 +41,7 @@ References
 
 from __future__ import annotations
 
+import math
 import os
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -42,6 +50,7 @@ import numpy as np
 from embreex import rtcore_scene
 from embreex.mesh_construction import TriangleMesh
 
+from .jit import kernel
 from .validation import as_array, as_directions, as_vectors, describe
 
 __all__ = ["Hits", "RayCaster"]
@@ -159,7 +168,6 @@ class RayCaster:
             self.scale = 1.0
         self._inv_scale = 1.0 / self.scale
         self._offset_abs = _OFFSET_ABS * self.scale
-        self._center_tile = np.empty(0)
 
         self._build_face_tables(parts)
         self._build_embree(parts, kept)
@@ -214,10 +222,6 @@ class RayCaster:
         self._tri_prim = np.concatenate(prims + [[-1]]).astype(np.int64)
         self._tri_geom = np.concatenate(geoms + [[-1]]).astype(np.int64)
         self._tri_ng = np.concatenate(normals + [np.zeros((1, 3))])
-        # Where Embree's ids already are the caller's, skip the table look-ups.
-        self._single = len(counts) <= 1
-        self._same_prims = all(keep.all() for keep in kept)
-        self._same_geoms = len(counts) == len(parts)
 
     # ------------------------------------------------------------------
     # queries
@@ -258,32 +262,13 @@ class RayCaster:
         )
 
         def work(s):
-            tf = self._unit_tfar(None if tmax is None else tmax[s], s.stop - s.start)
-            r = self._scene.run(
-                self._unit_origins("origins", o[s]), _unit_directions("directions", d[s]),
-                dists=tf, query="INTERSECT", output=1,
+            o32, d32, tf = self._unit_rays(o[s], d[s], tmax if len(tmax) == 1 else tmax[s])
+            r = self._scene.run(o32, d32, dists=tf, query="INTERSECT", output=1)
+            _store_hits(
+                r["geomID"], r["primID"], r["tfar"], r["u"], r["v"], self._emb_base, self._tri_prim,
+                self._tri_geom, self._tri_ng, self.scale,
+                hits.t[s], hits.prim[s], hits.geom[s], hits.u[s], hits.v[s], hits.ng[s],
             )
-            geom_id, prim_id = r["geomID"], r["primID"]
-            k = prim_id if self._single else self._emb_base[geom_id] + prim_id
-            # Every k is valid; mode="wrap" only skips the buffered,
-            # bounds-checked path of the default mode, 3x slower.
-            np.take(self._tri_ng, k, axis=0, out=hits.ng[s], mode="wrap")
-            if self._same_prims:
-                hits.prim[s] = prim_id
-            else:
-                np.take(self._tri_prim, k, out=hits.prim[s], mode="wrap")
-            if self._same_geoms:
-                hits.geom[s] = geom_id
-            else:
-                np.take(self._tri_geom, k, out=hits.geom[s], mode="wrap")
-            t = hits.t[s]
-            np.multiply(r["tfar"], self.scale, out=t, dtype=np.float64)
-            if tmax is not None:
-                # Embree leaves tfar at the ray's limit on a miss; with no
-                # limit that is already inf.
-                t[geom_id < 0] = np.inf
-            hits.u[s] = r["u"]
-            hits.v[s] = r["v"]
 
         self._map(work, n)
         return hits
@@ -316,9 +301,8 @@ class RayCaster:
         out = np.empty(len(o), dtype=bool)
 
         def work(s):
-            o32 = self._unit_origins("origins", o[s])
-            tf = self._unit_tfar(None if tmax is None else tmax[s], len(o32))
-            self._occluded_into(out[s], o32, _unit_directions("directions", d[s]), tf)
+            o32, d32, tf = self._unit_rays(o[s], d[s], tmax if len(tmax) == 1 else tmax[s])
+            np.not_equal(self._occluders(o32, d32, tf), -1, out=out[s])
 
         self._map(work, len(o))
         return out
@@ -327,13 +311,13 @@ class RayCaster:
         """Hit positions recomputed in float64 from the barycentrics.
 
         ``p = (1-u-v) v0 + u v1 + v v2`` with the float64 vertices lies on
-        the float64 triangle to float64 rounding, whereas ``o + t d`` carries
-        the float32 error of ``t``, which grows with the distance travelled.
+        the float64 triangle to rounding, whereas ``o + t d`` carries the
+        float32 error of ``t``.
 
         Parameters
         ----------
         hits : Hits
-            From :meth:`intersect` on this caster.
+            From :meth:`intersect` on this caster (misses allowed).
 
         Returns
         -------
@@ -355,22 +339,25 @@ class RayCaster:
         n = len(geom)
         if prim.shape != (n,) or np.shape(hits.u) != (n,) or np.shape(hits.v) != (n,):
             raise ValueError("hits.geom, hits.prim, hits.u and hits.v must all have shape (N,)")
-        counts = np.append(self._face_counts, 1)  # geom -1 is a miss with prim -1
-        if n and (
-            np.any((geom < -1) | (geom >= len(self._face_counts)))
-            or np.any((prim < -1) | (prim >= counts[geom]) | ((prim < 0) != (geom < 0)))
-        ):
-            raise ValueError("hits.geom and hits.prim must index this caster's meshes (or be -1 together)")
-        u = as_array("hits.u", hits.u)
-        v = as_array("hits.v", hits.v)
+        geom, prim = _int64_indices(geom), _int64_indices(prim)
+        u = np.ascontiguousarray(as_array("hits.u", hits.u, finite=False))
+        v = np.ascontiguousarray(as_array("hits.v", hits.v, finite=False))
         out = np.empty((n, 3))
+        status = []
 
         def work(s):
-            tri = self._vertices[self._faces[self._face_base[geom[s]] + prim[s]]]
-            us, vs = u[s, None], v[s, None]
-            out[s] = (1.0 - us - vs) * tri[:, 0] + us * tri[:, 1] + vs * tri[:, 2]
+            status.append(
+                _hit_points(geom[s], prim[s], u[s], v[s], self._face_counts, self._face_base, self._faces,
+                            self._vertices, out[s])
+            )
 
         self._map(work, n)
+        # The index check comes first whichever chunk failed, as before u and v.
+        if any(code & _BAD_INDEX for code in status):
+            raise ValueError("hits.geom and hits.prim must index this caster's meshes (or be -1 together)")
+        if any(status):  # _BAD_UV
+            as_array("hits.u", u)
+            as_array("hits.v", v)
         return out
 
     def spawn(self, points, ng, directions) -> np.ndarray:
@@ -409,13 +396,7 @@ class RayCaster:
         n = _normals("ng", ng)
         d = _normals("directions", directions, normalize=False)
         _same_length(points=p, ng=n, directions=d)
-        out = np.empty_like(p)
-
-        def work(s):
-            out[s] = self._offset(p[s], n[s], d[s])
-
-        self._map(work, len(p))
-        return out
+        return self._spawn(p, n, d)
 
     def visible(self, points, ng, targets) -> np.ndarray:
         """Whether the segment from each surface point to its target is clear.
@@ -454,29 +435,7 @@ class RayCaster:
         n = _normals("ng", ng)
         q = _points("targets", targets)
         _same_length(points=p, ng=n, targets=q)
-        out = np.empty(len(p), dtype=bool)
-
-        def work(s):
-            ps, qs, ns = p[s], q[s], n[s]
-            o = self._offset(ps, ns, qs - ps)
-            seg = qs - o
-            dist = np.sqrt(np.einsum("ij,ij->i", seg, seg))
-            short = self._offset_abs + _OFFSET_REL * np.abs(qs - self.center).max(axis=1) + _SHADOW_EPS * dist
-            tmax = np.maximum(dist - short, 0.0)
-            empty = dist == 0
-            if empty.any():
-                # The target sits exactly at the offset origin: the segment
-                # is empty and any unit direction serves.
-                seg[empty], dist[empty] = ns[empty], 1.0
-            d32 = np.empty(seg.shape, dtype=np.float32)
-            np.divide(seg.T, dist, out=d32.T, casting="same_kind")
-            self._occluded_into(out[s], self._unit_origins("points", o), d32, self._unit_tfar(tmax, len(o)))
-            # A segment shorter than the error bound has nothing in it, even
-            # where a surface passes through its origin.
-            out[s] = ~out[s] | (tmax == 0)
-
-        self._map(work, len(p))
-        return out
+        return self._visible(p, n, q)
 
     def visible_dirs(self, points, ng, directions) -> np.ndarray:
         """Whether the ray from each surface point along its direction escapes.
@@ -505,87 +464,132 @@ class RayCaster:
         n = _normals("ng", ng)
         d = _normals("directions", directions)
         _same_length(points=p, ng=n, directions=d)
-        out = np.empty(len(p), dtype=bool)
+        return self._visible_dirs(p, n, d)
 
-        def work(s):
-            o32 = self._unit_origins("points", self._offset(p[s], n[s], d[s]))
-            self._occluded_into(out[s], o32, d[s].astype(np.float32), self._unit_tfar(None, len(o32)))
-            np.logical_not(out[s], out=out[s])
+    # ------------------------------------------------------------------
+    # unvalidated queries, for callers inside the library
 
-        self._map(work, len(p))
-        return out
+    def _visible(self, p, n, q) -> np.ndarray:
+        """:meth:`visible` on arguments it would accept unchanged.
+
+        ``p``, ``n``, ``q``: ``(N, 3) float64``, finite, ``n`` unit (as
+        :meth:`visible` normalizes it). Only origins pushed out of float32
+        range by the offset are still caught.
+        """
+        return self._shadow(p, n, q, True)
+
+    def _visible_dirs(self, p, n, d) -> np.ndarray:
+        """:meth:`visible_dirs` on arguments it would accept unchanged.
+
+        ``p``, ``n``, ``d``: ``(N, 3) float64``, finite, ``n`` and ``d``
+        unit (as :meth:`visible_dirs` normalizes them).
+        """
+        return self._shadow(p, n, d, False)
 
     # ------------------------------------------------------------------
     # internals
 
     def _check_rays(self, origins, directions, tmax):
-        """Shapes and ``tmax`` up front; finiteness per chunk (see _unit_*)."""
+        """Shapes and ``tmax`` up front; finiteness per chunk (see _unit_rays).
+
+        ``tmax`` comes back as ``(N,)``, or ``(1,)`` for a scalar or None
+        (inf), so that one kernel signature serves all three.
+        """
         o = _rows("origins", origins)
         d = _rows("directions", directions)
         _same_length(origins=o, directions=d)
         if tmax is None:
-            return o, d, None
+            return o, d, np.full(1, np.inf)
         t = as_array("tmax", tmax, finite=False)
-        if t.ndim == 0:
+        scalar = t.ndim == 0
+        if scalar:
             t = np.broadcast_to(t, (len(o),))
         elif t.shape != (len(o),):
             raise ValueError(f"tmax must be a scalar or have shape ({len(o)},), got shape {t.shape}")
         bad = ~(t >= 0)  # catches NaN too
         if bad.any():
             raise ValueError(f"tmax must be in [0, inf], got {t[bad][0]} in {describe(t)}")
-        return o, d, t
+        return o, d, np.ascontiguousarray(t[:1] if scalar else t)
 
-    def _unit_origins(self, name, o):
-        """``(n, 3) float64`` world points -> float32 unit scene, validated.
+    def _unit_rays(self, o, d, tmax):
+        """World rays -> float32 unit-scene origins, unit directions and limits.
 
-        The finiteness check runs on the float32 result, which is half the
-        memory of the input and also catches points too far away for
-        float32; only a failure pays for finding the culprit.
+        Parameters
+        ----------
+        o, d : (n, 3) float64
+            Unvalidated origins and directions, C-contiguous.
+        tmax : (n,) or (1,) float64
+            Limits, world units, validated.
+
+        Returns
+        -------
+        o32, d32 : (n, 3) float32
+        tf : (n,) float32
+
+        Raises
+        ------
+        ValueError
+            For non-finite or out-of-range origins, then for non-finite or
+            zero directions; only a failure pays for finding the culprit.
         """
         n = len(o)
-        flat = np.subtract(o.reshape(-1), self._center_rows(n))
-        flat *= self._inv_scale
-        with np.errstate(over="ignore"):
-            o32 = flat.astype(np.float32).reshape(n, 3)
-        if not np.isfinite(o32).all():
-            as_vectors(name, o)
-            raise ValueError(
-                f"{name} must lie within float32 range of the scene, |p - center| < "
-                f"{_F32_MAX * self.scale:g}, got {describe(o)}"
-            )
-        return o32
+        o32 = np.empty((n, 3), dtype=np.float32)
+        d32 = np.empty((n, 3), dtype=np.float32)
+        tf = np.empty(n, dtype=np.float32)
+        status = _unit_scene_rays(o, d, self.center, self._inv_scale, tmax, o32, d32, tf)
+        if status & _BAD_ORIGIN:
+            self._origin_error("origins", o)
+        if status & _BAD_DIRECTION:
+            as_vectors("directions", d)
+            as_directions("directions", d[np.abs(d).max(axis=1) == 0])
+        return o32, d32, tf
 
-    def _center_rows(self, n):
-        """``(3 n,)``: ``n`` copies of the centre, end to end.
+    def _origin_error(self, name, o):
+        """Raise for origins not finite or beyond float32 range of the unit scene."""
+        as_vectors(name, o)
+        raise ValueError(
+            f"{name} must lie within float32 range of the scene, |p - center| < "
+            f"{_F32_MAX * self.scale:g}, got {describe(o)}"
+        )
 
-        ``o - center`` on flat memory is twice as fast as numpy's broadcast
-        over rows of length 3.
-        """
-        tile = self._center_tile
-        if len(tile) < 3 * n:
-            # Threads may race here; each builds the same valid array.
-            tile = self._center_tile = np.tile(self.center, n)
-        return tile[: 3 * n]
+    def _occluders(self, o32, d32, tf) -> np.ndarray:
+        """``(n,) int32`` Embree's occlusion result: -1 where the ray is clear."""
+        # The default output; output=1 returns uninitialised arrays for
+        # OCCLUDED queries in embreex 4.4.
+        return self._scene.run(o32, d32, dists=tf, query="OCCLUDED")
 
-    def _unit_tfar(self, tmax, n):
-        """``(n,) float32`` ray limits in the unit scene from world ``tmax`` (None: inf)."""
-        if tmax is None:
-            return np.full(n, np.inf, dtype=np.float32)
-        # A finite limit beyond float32's range becomes inf, as it should.
-        with np.errstate(over="ignore"):
-            return (tmax * self._inv_scale).astype(np.float32)
+    def _spawn(self, p, n, d) -> np.ndarray:
+        """:meth:`spawn` on validated ``(N, 3)`` arrays, ``n`` unit."""
+        p, n, d = _c64(p), _c64(n), _c64(d)
+        out = np.empty_like(p)
 
-    def _occluded_into(self, out, o32, d32, tf):
-        # The default output (-1 = clear); output=1 returns uninitialised
-        # arrays for OCCLUDED queries in embreex 4.4.
-        r = self._scene.run(o32, d32, dists=tf, query="OCCLUDED")
-        np.not_equal(r, -1, out=out)
+        def work(s):
+            _offset_origins(p[s], n[s], d[s], self.center, self._offset_abs, out[s])
 
-    def _offset(self, p, n, d):
-        """:meth:`spawn` on validated ``(n, 3)`` arrays, ``n`` unit."""
-        side = np.einsum("ij,ij->i", n, d)
-        delta = self._offset_abs + _OFFSET_REL * np.abs(p - self.center).max(axis=1)
-        return p + np.where(side < 0, -delta, delta)[:, None] * n
+        self._map(work, len(p))
+        return out
+
+    def _shadow(self, p, n, w, segment) -> np.ndarray:
+        """:meth:`_visible` (``segment``, ``w`` targets) or :meth:`_visible_dirs` (``w`` unit directions)."""
+        p, n, w = _c64(p), _c64(n), _c64(w)
+        out = np.empty(len(p), dtype=bool)
+
+        def work(s):
+            m = s.stop - s.start
+            o32 = np.empty((m, 3), dtype=np.float32)
+            d32 = np.empty((m, 3), dtype=np.float32)
+            tf = np.empty(m, dtype=np.float32)
+            clear = out[s]
+            ps, ns, ws = p[s], n[s], w[s]
+            if not _shadow_rays(ps, ns, ws, segment, self.center, self._offset_abs, self._inv_scale,
+                                o32, d32, tf, clear):
+                o = np.empty_like(ps)
+                _offset_origins(ps, ns, ws - ps if segment else ws, self.center, self._offset_abs, o)
+                self._origin_error("points", o)
+            clear |= self._occluders(o32, d32, tf) == -1
+
+        self._map(work, len(p))
+        return out
 
     def _map(self, work, n):
         """Run ``work(slice)`` over ``[0, n)`` in chunks, on the pool if it pays."""
@@ -625,51 +629,23 @@ def _positive_int(name, value) -> int:
 
 
 def _rows(name, value) -> np.ndarray:
-    """float64 ``(N, 3)``, shape checked only (finiteness is checked per chunk)."""
+    """C-contiguous float64 ``(N, 3)``, shape checked only (finiteness is checked per chunk)."""
     arr = as_array(name, value, finite=False)
     if arr.ndim != 2 or arr.shape[1] != 3:
         raise ValueError(f"{name} must have shape (N, 3), got shape {arr.shape}")
-    return arr
+    return np.ascontiguousarray(arr)
 
 
-def _unit_directions(name, d) -> np.ndarray:
-    """``(n, 3) float64`` directions -> float32 unit vectors, normalized in float64.
-
-    Non-finite and zero vectors show up as a squared norm outside the
-    normal float64 range, so one cheap test on ``(n,)`` validates the chunk;
-    the rows it flags are checked properly and, if they are merely very
-    long or very short, rescaled by a power of two (exactly) first.
-    """
-    n2 = _norm2(d)
-    ok = (n2 >= _F64_TINY) & (n2 <= _F64_MAX)
-    if not ok.all():
-        d = _rescaled_directions(name, d, ~ok)
-        n2[~ok] = _norm2(d[~ok])
-    np.sqrt(n2, out=n2)
-    d32 = np.empty(d.shape, dtype=np.float32)
-    # Transposed views make the inner loop run over rays, not over 3 components.
-    np.divide(d.T, n2, out=d32.T, casting="same_kind")
-    return d32
+def _int64_indices(arr) -> np.ndarray:
+    """C-contiguous int64 indices; uint64 values beyond int64 clip (stay out of range) rather than wrap."""
+    if arr.dtype == np.uint64:
+        arr = np.minimum(arr, np.iinfo(np.int64).max)
+    return np.ascontiguousarray(arr, dtype=np.int64)
 
 
-def _norm2(d) -> np.ndarray:
-    """``(n,)`` squared norms of ``(n, 3)`` rows, one fixed summation order."""
-    with np.errstate(over="ignore"):  # an overflow is flagged by the caller
-        sq = d * d
-        n2 = sq[:, 0] + sq[:, 1]
-        n2 += sq[:, 2]
-    return n2
-
-
-def _rescaled_directions(name, d, bad):
-    """Raise for non-finite or zero rows; scale the other ``bad`` rows by 2^-k."""
-    as_vectors(name, d)
-    big = np.abs(d[bad]).max(axis=1)
-    if not (big > 0).all():
-        as_directions(name, d[bad][big == 0])
-    d = d.copy()
-    d[bad] = np.ldexp(d[bad], -np.frexp(big)[1][:, None])
-    return d
+def _c64(arr) -> np.ndarray:
+    """The C-contiguous float64 array the kernels take (no copy if it is one)."""
+    return np.ascontiguousarray(arr, dtype=np.float64)
 
 
 def _points(name, value) -> np.ndarray:
@@ -730,3 +706,241 @@ def _nondegenerate(vertices, faces) -> np.ndarray:
     e2 = vertices[faces[:, 2]] - v0
     area2 = np.linalg.norm(np.cross(e1, e2), axis=1)
     return area2 > _DEGENERATE_SIN * np.linalg.norm(e1, axis=1) * np.linalg.norm(e2, axis=1)
+
+
+# ----------------------------------------------------------------------
+# kernels: the float64 <-> float32 glue around Embree, one pass per chunk,
+# run inside the worker threads (they release the GIL)
+
+# Status bits the kernels return (per kernel); the caller raises the matching error.
+_BAD_ORIGIN = 1
+_BAD_DIRECTION = 2
+_BAD_INDEX = 1
+_BAD_UV = 2
+
+
+@kernel
+def _unit_scene_rays(o, d, center, inv_scale, tmax, o32, d32, tf):
+    """World rays -> float32 rays of the unit scene, validated on the way.
+
+    Parameters
+    ----------
+    o, d : (n, 3) float64
+        Origins, world units, and directions of any non-zero length;
+        not validated.
+    center : (3,) float64
+        Scene centre, world units.
+    inv_scale : float
+        1 / scene diagonal, 1 / world units.
+    tmax : (n,) or (1,) float64
+        Ray limits, world units, ``>= 0``, ``inf`` allowed; a single value
+        serves every ray.
+    o32, d32 : (n, 3) float32
+        Out: ``(o - center) * inv_scale`` and ``d / |d|``, each computed in
+        float64 and rounded once.
+    tf : (n,) float32
+        Out: ``tmax * inv_scale``; a finite limit beyond float32 range
+        becomes inf, as it should.
+
+    Returns
+    -------
+    int
+        ``_BAD_ORIGIN`` if an origin is non-finite in float32 (non-finite,
+        or too far for float32: the test on the float32 result catches
+        both), plus ``_BAD_DIRECTION`` if a direction is non-finite or zero.
+    """
+    status = 0
+    step = 1 if len(tmax) > 1 else 0
+    for i in range(len(o)):
+        for k in range(3):
+            x = np.float32((o[i, k] - center[k]) * inv_scale)
+            o32[i, k] = x
+            if not abs(x) <= _F32_MAX:
+                status |= _BAD_ORIGIN
+        x, y, z = d[i, 0], d[i, 1], d[i, 2]
+        n2 = x * x + y * y + z * z
+        # Non-finite and zero vectors have a squared norm outside the normal
+        # float64 range, so one test flags them; the rows it flags that are
+        # merely very long or very short are scaled by 2^-k (exactly) first.
+        if not (n2 >= _F64_TINY and n2 <= _F64_MAX):
+            big = max(abs(x), abs(y), abs(z))
+            if x != x or y != y or z != z or not (0.0 < big <= _F64_MAX):
+                status |= _BAD_DIRECTION
+                x, y, z, n2 = 0.0, 0.0, 0.0, 1.0
+            else:
+                e = -math.frexp(big)[1]
+                x, y, z = math.ldexp(x, e), math.ldexp(y, e), math.ldexp(z, e)
+                n2 = x * x + y * y + z * z
+        norm = math.sqrt(n2)
+        d32[i, 0] = x / norm
+        d32[i, 1] = y / norm
+        d32[i, 2] = z / norm
+        tf[i] = tmax[i * step] * inv_scale
+    return status
+
+
+@kernel
+def _store_hits(geom_id, prim_id, tfar, u, v, emb_base, tri_prim, tri_geom, tri_ng, scale,
+                t, prim, geom, u64, v64, ng):
+    """Embree's float32 hits of the unit scene -> the float64 :class:`Hits` fields.
+
+    Parameters
+    ----------
+    geom_id, prim_id : (n,) int32
+        Embree's mesh and triangle ids, -1 on a miss.
+    tfar, u, v : (n,) float32
+        Unit-scene distances (the ray's limit on a miss) and barycentrics.
+    emb_base, tri_prim, tri_geom, tri_ng
+        The tables of :meth:`RayCaster._build_embree`; a miss reaches their
+        sentinel row through the padding of ``emb_base``.
+    scale : float
+        Scene diagonal, world units.
+    t, prim, geom, u64, v64 : (n,) float64 / int64
+        Out: the :class:`Hits` fields of the chunk; ``t`` inf on a miss.
+    ng : (n, 3) float64
+        Out: float64 unit normals, zeros on a miss.
+    """
+    for i in range(len(geom_id)):
+        g = geom_id[i]
+        k = emb_base[g] + prim_id[i]
+        prim[i] = tri_prim[k]
+        geom[i] = tri_geom[k]
+        t[i] = np.inf if g < 0 else tfar[i] * scale
+        u64[i] = u[i]
+        v64[i] = v[i]
+        for c in range(3):
+            ng[i, c] = tri_ng[k, c]
+
+
+@kernel
+def _hit_points(geom, prim, u, v, face_counts, face_base, faces, vertices, out):
+    """``p = (1-u-v) v0 + u v1 + v v2`` in float64, indices checked.
+
+    Parameters
+    ----------
+    geom, prim : (n,) int64
+        Mesh and face indices, -1 together on a miss.
+    u, v : (n,) float64
+        Barycentrics.
+    face_counts, face_base, faces, vertices
+        The tables of :meth:`RayCaster._build_face_tables`; a miss reads
+        the zero sentinel face.
+    out : (n, 3) float64
+        Out: the points, world units.
+
+    Returns
+    -------
+    int
+        ``_BAD_INDEX`` (at the first bad index, ``out`` unfinished) if an
+        index pair does not name a face or a miss; else ``_BAD_UV`` if a
+        barycentric is non-finite; else 0.
+    """
+    status = 0
+    meshes = len(face_counts)
+    for i in range(len(geom)):
+        g, p = geom[i], prim[i]
+        if g < -1 or g >= meshes or p < -1 or (p < 0) != (g < 0) or (g >= 0 and p >= face_counts[g]):
+            return _BAD_INDEX
+        a, b = u[i], v[i]
+        if not (abs(a) <= _F64_MAX and abs(b) <= _F64_MAX):
+            status = _BAD_UV
+        f = face_base[g] + p
+        w = 1.0 - a - b
+        i0, i1, i2 = faces[f, 0], faces[f, 1], faces[f, 2]
+        for c in range(3):
+            out[i, c] = w * vertices[i0, c] + a * vertices[i1, c] + b * vertices[i2, c]
+    return status
+
+
+@kernel
+def _offset_row(p, n, i, side, center, offset_abs):
+    """Point ``p[i]`` moved off its surface along ``n[i]``, or ``-n[i]`` where ``side < 0``.
+
+    The offset ``offset_abs + 2^-15 max|p - center|`` bounds the float32
+    error of the unit scene, after Wächter and Binder (2019).
+
+    Returns
+    -------
+    (float, float, float)
+        The moved point, world units.
+    """
+    big = max(abs(p[i, 0] - center[0]), abs(p[i, 1] - center[1]), abs(p[i, 2] - center[2]))
+    delta = offset_abs + _OFFSET_REL * big
+    if side < 0:
+        delta = -delta
+    return p[i, 0] + delta * n[i, 0], p[i, 1] + delta * n[i, 1], p[i, 2] + delta * n[i, 2]
+
+
+@kernel
+def _offset_origins(p, n, d, center, offset_abs, out):
+    """:meth:`RayCaster.spawn`: ``p``, ``n`` (unit), ``d`` (n, 3) float64 -> ``out`` (n, 3)."""
+    for i in range(len(p)):
+        side = n[i, 0] * d[i, 0] + n[i, 1] * d[i, 1] + n[i, 2] * d[i, 2]
+        out[i, 0], out[i, 1], out[i, 2] = _offset_row(p, n, i, side, center, offset_abs)
+
+
+@kernel
+def _shadow_rays(p, n, w, segment, center, offset_abs, inv_scale, o32, d32, tf, clear):
+    """Float32 shadow rays of the unit scene from surface points.
+
+    Parameters
+    ----------
+    p, n, w : (n, 3) float64
+        Surface points, world units, unit normals, and targets (world units)
+        if ``segment`` else unit directions.
+    segment : bool
+        Rays to targets (:meth:`RayCaster.visible`) or along directions
+        (:meth:`RayCaster.visible_dirs`).
+    center, offset_abs, inv_scale
+        Scene centre and offset floor, world units, and 1 / diagonal.
+    o32, d32 : (n, 3) float32
+        Out: offset origins and unit directions in the unit scene.
+    tf : (n,) float32
+        Out: ray limits: the segment stopped short of its target by the
+        float32 error bound there plus ``2^-13`` of its length; inf for
+        directions.
+    clear : (n,) bool
+        Out: segments too short to hold an occluder; False for directions.
+
+    Returns
+    -------
+    bool
+        Whether every offset origin lies within float32 range of the scene.
+    """
+    ok = True
+    for i in range(len(p)):
+        if segment:
+            sx, sy, sz = w[i, 0] - p[i, 0], w[i, 1] - p[i, 1], w[i, 2] - p[i, 2]
+        else:
+            sx, sy, sz = w[i, 0], w[i, 1], w[i, 2]
+        side = n[i, 0] * sx + n[i, 1] * sy + n[i, 2] * sz
+        ox, oy, oz = _offset_row(p, n, i, side, center, offset_abs)
+        if segment:
+            qx, qy, qz = w[i, 0], w[i, 1], w[i, 2]
+            sx, sy, sz = qx - ox, qy - oy, qz - oz
+            dist = math.sqrt(sx * sx + sy * sy + sz * sz)
+            big = max(abs(qx - center[0]), abs(qy - center[1]), abs(qz - center[2]))
+            limit = max(dist - (offset_abs + _OFFSET_REL * big + _SHADOW_EPS * dist), 0.0)
+            if dist == 0:
+                # The target sits exactly at the offset origin: the segment
+                # is empty and any unit direction serves.
+                sx, sy, sz, dist = n[i, 0], n[i, 1], n[i, 2], 1.0
+            d32[i, 0] = sx / dist
+            d32[i, 1] = sy / dist
+            d32[i, 2] = sz / dist
+            tf[i] = limit * inv_scale
+            # A segment shorter than the error bound has nothing in it, even
+            # where a surface passes through its origin.
+            clear[i] = limit == 0
+        else:
+            d32[i, 0] = sx
+            d32[i, 1] = sy
+            d32[i, 2] = sz
+            tf[i] = np.inf
+            clear[i] = False
+        for k, x in ((0, ox), (1, oy), (2, oz)):
+            x32 = np.float32((x - center[k]) * inv_scale)
+            o32[i, k] = x32
+            if not abs(x32) <= _F32_MAX:
+                ok = False
+    return ok
