@@ -9,14 +9,51 @@ Lambert (1760), *Photometria*. Pharr, Jakob, Humphreys (2023), PBRT 4th ed., 9.2
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
+from ..jit import kernel
+from ..validation import as_rows
 from ..warps import square_to_cosine_hemisphere, square_to_cosine_hemisphere_pdf
-from .base import BRDF, Flags, Sample, colour_sum, make_sample, param
+from .base import BRDF, Flags, Sample, colour_sum, param
+from .microfacet import _finish_sample
 
 _INV_PI = 1.0 / np.pi
+
+
+@kernel(inline="always")
+def _put_value(out, r, cos_o, cos_i, kd):
+    """Row ``r`` of ``out`` (M, len(kd)): kd / π where both directions are above the horizon, else 0."""
+    v = _INV_PI if cos_o > 0 and cos_i > 0 else 0.0
+    for k in range(kd.shape[0]):
+        out[r, k] = v * kd[k]
+
+
+@kernel
+def _eval_rows(wo, wi, kd, out):
+    """f_r of rows ``wo``, ``wi`` ((M, 3) or one row (1, 3) reused) into ``out`` (M, len(kd)), 1/sr."""
+    so = 1 if wo.shape[0] > 1 else 0
+    si = 1 if wi.shape[0] > 1 else 0
+    for r in range(out.shape[0]):
+        _put_value(out, r, wo[r * so, 2], wi[r * si, 2], kd)
+
+
+@kernel
+def _sample_rows(wo, wi_s, pdf_s, kd, wi, value, pdf, weight):
+    """Samples of rows ``wo`` (M or 1, 3) in the directions ``wi_s`` of density ``pdf_s`` ((M or 1, 3), (M or 1,)).
+
+    Writes wi (M, 3), value and weight (M, len(kd)) and pdf (M,), with the
+    semantics of :func:`radiometry.brdfs.base.make_sample`.
+    """
+    so = 1 if wo.shape[0] > 1 else 0
+    si = 1 if wi_s.shape[0] > 1 else 0
+    sp = 1 if pdf_s.shape[0] > 1 else 0
+    for r in range(pdf.shape[0]):
+        wi[r, 0], wi[r, 1], wi[r, 2] = wi_s[r * si, 0], wi_s[r * si, 1], wi_s[r * si, 2]
+        _put_value(value, r, wo[r * so, 2], wi[r, 2], kd)
+        _finish_sample(value, weight, pdf, r, pdf_s[r * sp], wi[r, 2])
 
 
 @dataclass(frozen=True, eq=False)
@@ -41,15 +78,25 @@ class Lambert(BRDF):
         return Flags.DIFFUSE | Flags.RECIPROCAL | Flags.ENERGY_CONSERVING
 
     def eval(self, wo, wi):
-        up = (wo[..., 2] > 0) & (wi[..., 2] > 0)
-        return colour_sum(np.where(up, _INV_PI, 0.0), self.kd)
+        lead, (wo, wi) = as_rows(wo, wi, dims=3)
+        kd = np.array(self.kd, dtype=np.float64, ndmin=1)
+        out = np.empty((math.prod(lead), len(kd)))
+        _eval_rows(wo, wi, kd, out)
+        return out.reshape(lead + (3,) if self.is_rgb else lead)
 
     def pdf(self, wo, wi):
         return np.where(wo[..., 2] > 0, square_to_cosine_hemisphere_pdf(wi), 0.0)
 
     def sample(self, wo, u) -> Sample:
-        wi = square_to_cosine_hemisphere(u[..., 1:3])
-        return make_sample(wi, self.eval(wo, wi), self.pdf(wo, wi), wi[..., 2])
+        lead, (wo, u) = as_rows(wo, u, dims=(3, np.shape(u)[-1]))
+        wi_s = square_to_cosine_hemisphere(u[:, 1:3])
+        kd = np.array(self.kd, dtype=np.float64, ndmin=1)
+        m = math.prod(lead)
+        wi, value, pdf, weight = np.empty((m, 3)), np.empty((m, len(kd))), np.empty(m), np.empty((m, len(kd)))
+        _sample_rows(wo, wi_s, self.pdf(wo, wi_s), kd, wi, value, pdf, weight)
+        colour = lead + (3,) if self.is_rgb else lead
+        return Sample(wi=wi.reshape(lead + (3,)), value=value.reshape(colour), pdf=pdf.reshape(lead),
+                      weight=weight.reshape(colour), delta=np.zeros(lead, dtype=bool))
 
     def albedo(self, wo):
         return colour_sum(np.where(wo[..., 2] > 0, 1.0, 0.0), self.kd)

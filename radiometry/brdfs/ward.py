@@ -41,19 +41,124 @@ CGF 29(4) (EGSR).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from ..frames import dot, half_vector
-from ..warps import square_to_cosine_hemisphere, square_to_cosine_hemisphere_pdf
-from .base import BRDF, Flags, Sample, colour_sum, make_sample, mean_colour, param, split_lobe
-from .microfacet import scaled_tan2
+from ..frames import _dot3
+from ..jit import kernel
+from ..validation import as_rows
+from ..warps import square_to_cosine_hemisphere
+from .base import BRDF, Flags, Sample, mean_colour, param
+from .microfacet import _finish_sample, _scaled_tan2
 
 __all__ = ["Ward"]
 
 _INV_PI = 1.0 / np.pi
 _VARIANTS = ("ward", "duer", "gm")
+# The kernels' variant switch: index into _VARIANTS.
+_WARD, _DUER, _GM = range(3)
+# Beyond exp(700) the lobe is a numerical delta at the horizon: 0, as the mirror does for 1/cos.
+_LOG_MAX = 700.0
+
+
+@kernel(inline="always")
+def _terms(ox, oy, oz, ix, iy, iz, ax, ay, variant, log_scale, p, need_pdf):
+    """The diffuse factor (1/π or 0), the specular lobe and the mixture pdf of one pair.
+
+    f_r = diffuse kd + lobe ks. The specular lobe exp(−E) / (4π αx αy N) and its density
+    exp(−E) / (4π αx αy (wo·h) cos³ θh) are formed in logs, so that N's
+    factors never underflow into 0/0; both are 0 where either direction is
+    at or below the horizon, h is undefined (wi ≈ −wo), or either exceeds
+    exp(700). ``log_scale`` = log(4π αx αy); ``p`` is the probability of
+    the specular lobe. ``need_pdf`` skips the pdf where the caller does not
+    use it (a compile-time constant at every call).
+    """
+    lobe = 0.0
+    pdf_s = 0.0
+    sx, sy, sz = ox + ix, oy + iy, oz + iz
+    # In radiometry.frames.dot's order, so the sum rounds as the numpy code's did.
+    n2 = _dot3(sx, sy, sz, sx, sy, sz)
+    # |wo + wi|² = 2 + 2 cos(angle); 1e-24 keeps h accurate to ~1e-4 relative.
+    if n2 > 1e-24 and oz > 0 and iz > 0:
+        n = math.sqrt(n2)
+        hx, hy, hz = sx / n, sy / n, sz / n
+        # wo·h = wi·h = |wo + wi| / 2: symmetric in wo and wi and never rounded to <= 0.
+        k_dot_h = 0.5 * n
+        e = _scaled_tan2(hx, hy, hz, ax, ay)
+        if variant == _WARD:
+            log_n = 0.5 * (math.log(oz) + math.log(iz))
+        elif variant == _DUER:
+            log_n = math.log(oz) + math.log(iz)
+        else:
+            log_n = 2.0 * math.log(k_dot_h) + 4.0 * math.log(hz)
+        log_lobe = -e - (log_scale + log_n)
+        log_pdf = -e - log_scale - math.log(k_dot_h) - 3.0 * math.log(hz)
+        if log_lobe < _LOG_MAX and log_pdf < _LOG_MAX:
+            lobe = math.exp(log_lobe)
+            pdf_s = math.exp(log_pdf)
+    diffuse = _INV_PI if oz > 0 and iz > 0 else 0.0
+    if not need_pdf:
+        return diffuse, lobe, 0.0
+    pdf_d = 0.0
+    # As warps.square_to_cosine_hemisphere_pdf: cos θi / π for unit wi on z >= 0.
+    if oz > 0 and abs(_dot3(ix, iy, iz, ix, iy, iz) - 1.0) < 1e-6:
+        pdf_d = max(iz, 0.0) * _INV_PI
+    return diffuse, lobe, p * pdf_s + (1.0 - p) * pdf_d
+
+
+@kernel
+def _eval_rows(wo, wi, kd, ks, ax, ay, variant, log_scale, out):
+    """f_r of rows ``wo``, ``wi`` ((M, 3) or one row (1, 3) reused) into ``out`` (M, len(kd)), 1/sr."""
+    so = 1 if wo.shape[0] > 1 else 0
+    si = 1 if wi.shape[0] > 1 else 0
+    for r in range(out.shape[0]):
+        diffuse, lobe, _ = _terms(wo[r * so, 0], wo[r * so, 1], wo[r * so, 2], wi[r * si, 0], wi[r * si, 1],
+                                  wi[r * si, 2], ax, ay, variant, log_scale, 0.0, False)
+        for k in range(kd.shape[0]):
+            out[r, k] = diffuse * kd[k] + lobe * ks[k]
+
+
+@kernel
+def _pdf_rows(wo, wi, ax, ay, variant, log_scale, p, out):
+    """Mixture sampling density of rows ``wo``, ``wi`` (as :func:`_eval_rows`) into ``out`` (M,), 1/sr."""
+    so = 1 if wo.shape[0] > 1 else 0
+    si = 1 if wi.shape[0] > 1 else 0
+    for r in range(out.shape[0]):
+        _, _, out[r] = _terms(wo[r * so, 0], wo[r * so, 1], wo[r * so, 2], wi[r * si, 0], wi[r * si, 1], wi[r * si, 2],
+                              ax, ay, variant, log_scale, p, True)
+
+
+@kernel
+def _sample_rows(wo, u, wi_d, kd, ks, ax, ay, variant, log_scale, p, wi, value, pdf, weight):
+    """Mixture samples of rows ``wo`` (M or 1, 3) driven by ``u`` (M or 1, >= 3).
+
+    ``wi_d`` (as many rows as ``u``, 3) are the diffuse lobe's directions,
+    read only where that lobe is chosen. Writes wi (M, 3), value and weight
+    (M, len(kd)) and pdf (M,), with the semantics of
+    :func:`radiometry.brdfs.base.make_sample`.
+    """
+    so = 1 if wo.shape[0] > 1 else 0
+    su = 1 if u.shape[0] > 1 else 0
+    for r in range(pdf.shape[0]):
+        ox, oy, oz = wo[r * so, 0], wo[r * so, 1], wo[r * so, 2]
+        if p == 1.0 or (p > 0.0 and u[r * su, 0] < p):
+            # Ward's half-vector sampling in slope form (module docstring).
+            psi = 2.0 * np.pi * u[r * su, 1]
+            t = math.sqrt(-math.log1p(-u[r * su, 2]))
+            hx, hy = t * ax * math.cos(psi), t * ay * math.sin(psi)
+            nh = math.sqrt(_dot3(hx, hy, 1.0, hx, hy, 1.0))
+            hx, hy, hz = hx / nh, hy / nh, 1.0 / nh
+            o_h2 = 2.0 * _dot3(ox, oy, oz, hx, hy, hz)
+            ix, iy, iz = o_h2 * hx - ox, o_h2 * hy - oy, o_h2 * hz - oz
+        else:
+            ix, iy, iz = wi_d[r * su, 0], wi_d[r * su, 1], wi_d[r * su, 2]
+        wi[r, 0], wi[r, 1], wi[r, 2] = ix, iy, iz
+        diffuse, lobe, q = _terms(ox, oy, oz, ix, iy, iz, ax, ay, variant, log_scale, p, True)
+        for k in range(kd.shape[0]):
+            value[r, k] = diffuse * kd[k] + lobe * ks[k]
+        _finish_sample(value, weight, pdf, r, q, iz)
 
 
 @dataclass(frozen=True, eq=False)
@@ -119,69 +224,39 @@ class Ward(BRDF):
         d, s = mean_colour(self.kd), mean_colour(self.ks)
         return s / (d + s) if d + s > 0 else 1.0
 
-    def _log_norm(self, wo, wi, k_dot_h, hz):
-        """log(4π αx αy N) — in logs so that N's factors never underflow into 0/0."""
-        with np.errstate(divide="ignore"):
-            if self.variant == "ward":
-                log_n = 0.5 * (np.log(wo[..., 2]) + np.log(wi[..., 2]))
-            elif self.variant == "duer":
-                log_n = np.log(wo[..., 2]) + np.log(wi[..., 2])
-            else:
-                log_n = 2.0 * np.log(k_dot_h) + 4.0 * np.log(hz)
-        return np.log(4.0 * np.pi * self.alpha_x * self.alpha_y) + log_n
+    def _args(self) -> tuple:
+        """The kernels' parameters: kd, ks, αx, αy, the variant's index, log(4π αx αy).
 
-    def _specular(self, wo, wi):
-        """Specular lobe exp(−E) / (4π αx αy N) and its sampling density."""
-        h, valid = half_vector(wo, wi)
-        ok = valid & (wo[..., 2] > 0) & (wi[..., 2] > 0)
-        # Invalid pairs are computed on the normal and masked, so no log(<= 0).
-        safe = ok[..., None]
-        wo_, wi_, h_ = (np.where(safe, v, np.array([0.0, 0.0, 1.0])) for v in (wo, wi, h))
-        # wo·h = wi·h = |wo + wi| / 2: symmetric in wo and wi and never rounded to <= 0.
-        s = wo_ + wi_
-        k_dot_h = 0.5 * np.sqrt(dot(s, s))
-        e = scaled_tan2(h_, self.alpha_x, self.alpha_y)
-        log_lobe = -e - self._log_norm(wo_, wi_, k_dot_h, h_[..., 2])
-        log_pdf = -e - np.log(4.0 * np.pi * self.alpha_x * self.alpha_y) - np.log(k_dot_h) - 3.0 * np.log(h_[..., 2])
-        # Beyond exp(700) the lobe is a numerical delta at the horizon: 0, as the mirror does for 1/cos.
-        finite = ok & (log_lobe < 700.0) & (log_pdf < 700.0)
-        lobe = np.where(finite, np.exp(np.minimum(log_lobe, 700.0)), 0.0)
-        pdf = np.where(finite, np.exp(np.minimum(log_pdf, 700.0)), 0.0)
-        return lobe, pdf
-
-    def _value_pdf(self, wo, wi):
-        lobe, pdf_s = self._specular(wo, wi)
-        up = (wo[..., 2] > 0) & (wi[..., 2] > 0)
-        value = colour_sum(np.where(up, _INV_PI, 0.0), self.kd, lobe, self.ks)
-        p = self._p_specular
-        pdf_d = np.where(wo[..., 2] > 0, square_to_cosine_hemisphere_pdf(wi), 0.0)
-        return value, p * pdf_s + (1.0 - p) * pdf_d
+        kd and ks are float64 arrays of one length: (3,) if either is RGB, else (1,).
+        """
+        width = 3 if self.is_rgb else 1
+        kd = np.array(np.broadcast_to(self.kd, (width,)), dtype=np.float64)
+        ks = np.array(np.broadcast_to(self.ks, (width,)), dtype=np.float64)
+        ax, ay = self.alpha_x, self.alpha_y
+        return kd, ks, ax, ay, _VARIANTS.index(self.variant), float(np.log(4.0 * np.pi * ax * ay))
 
     def eval(self, wo, wi):
-        return self._value_pdf(wo, wi)[0]
+        lead, (wo, wi) = as_rows(wo, wi, dims=3)
+        kd, ks, *rest = self._args()
+        out = np.empty((math.prod(lead), len(kd)))
+        _eval_rows(wo, wi, kd, ks, *rest, out)
+        return out.reshape(lead + (3,) if self.is_rgb else lead)
 
     def pdf(self, wo, wi):
-        return self._value_pdf(wo, wi)[1]
+        lead, (wo, wi) = as_rows(wo, wi, dims=3)
+        out = np.empty(math.prod(lead))
+        _pdf_rows(wo, wi, *self._args()[2:], self._p_specular, out)
+        return out.reshape(lead)
 
     def sample(self, wo, u) -> Sample:
-        shape = np.broadcast_shapes(wo.shape[:-1], u.shape[:-1])
-        wo = np.broadcast_to(wo, shape + (3,))
-        u = np.broadcast_to(u, shape + (u.shape[-1],))
+        lead, (wo, u) = as_rows(wo, u, dims=(3, np.shape(u)[-1]))
         p = self._p_specular
-        specular, _ = split_lobe(u[..., 0], p)
-        if p < 1.0:
-            wi_d = square_to_cosine_hemisphere(u[..., 1:3])
-        if p > 0.0:
-            psi = 2.0 * np.pi * u[..., 1]
-            r = np.sqrt(-np.log1p(-u[..., 2]))
-            h = np.stack([r * self.alpha_x * np.cos(psi), r * self.alpha_y * np.sin(psi), np.ones(shape)], axis=-1)
-            h /= np.sqrt(dot(h, h))[..., None]
-            wi_s = 2.0 * dot(wo, h)[..., None] * h - wo
-        if p == 1.0:
-            wi = wi_s
-        elif p == 0.0:
-            wi = wi_d
-        else:
-            wi = np.where(specular[..., None], wi_s, wi_d)
-        value, pdf = self._value_pdf(wo, wi)
-        return make_sample(wi, value, pdf, wi[..., 2])
+        kd, ks, *rest = self._args()
+        # The diffuse lobe's directions come from the warp module; never read when p = 1.
+        wi_d = square_to_cosine_hemisphere(u[:, 1:3]) if p < 1.0 else np.empty((0, 3))
+        m = math.prod(lead)
+        wi, value, pdf, weight = np.empty((m, 3)), np.empty((m, len(kd))), np.empty(m), np.empty((m, len(kd)))
+        _sample_rows(wo, u, wi_d, kd, ks, *rest, p, wi, value, pdf, weight)
+        colour = lead + (3,) if self.is_rgb else lead
+        return Sample(wi=wi.reshape(lead + (3,)), value=value.reshape(colour), pdf=pdf.reshape(lead),
+                      weight=weight.reshape(colour), delta=np.zeros(lead, dtype=bool))
