@@ -9,8 +9,11 @@ Sobol points well distributed. A 2D table is sampled as a marginal over rows
 followed by the conditional over columns of the chosen row, the construction
 environment maps use.
 
-Everything is vectorized: bins are found by a branch-free binary search on
-the CDF rows, exact in float64 (no per-row offsets that would round).
+Sampling runs in compiled kernels, one pass per batch: a bin is found by a
+binary search on a CDF row, exact in float64 (no per-row offsets that would
+round). :func:`invert_2d` is the scalar step, shared with the kernels of
+other modules that sample a table inside a larger fused loop (the
+environment-map light).
 
 References
 ----------
@@ -23,9 +26,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from .jit import kernel
 from .validation import as_array, describe
 
-__all__ = ["Distribution1D", "Distribution2D"]
+__all__ = ["Distribution1D", "Distribution2D", "invert_2d"]
 
 # The largest float64 below 1: samples stay in [0, 1) after rounding.
 _ONE_MINUS = np.nextafter(1.0, 0.0)
@@ -60,22 +64,108 @@ def _cdf_rows(func: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return cdf, sums
 
 
-def _find_bins(cdf: np.ndarray, rows: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """Largest bin index ``j`` in [0, n) with ``cdf[rows, j] <= u``, elementwise.
+@kernel
+def _find_bin(cdf, u):
+    """Largest bin index ``j`` in [0, n) with ``cdf[j] <= u`` for one CDF row ``(n + 1,)``.
 
     Bins of zero width (``cdf[j] == cdf[j + 1]``) are never returned for
-    ``u`` in [0, 1): the search moves past them to the last edge ``<= u``.
+    ``u`` in [0, 1): the search moves past them to the last edge ``<= u``,
+    the bin ``np.searchsorted(cdf, u, side="right") - 1``. A ``u`` outside
+    [0, 1) gives bin 0 (below, or NaN) or ``n - 1`` (at or above 1).
     """
-    n = cdf.shape[1] - 1
     # Invariant: cdf[lo] <= u < cdf[hi] (cdf[0] = 0 and cdf[n] = 1 start it off).
-    lo = np.zeros(u.shape, dtype=np.int64)
-    hi = np.full(u.shape, n, dtype=np.int64)
-    for _ in range(max(1, int(np.ceil(np.log2(n))))):
+    lo = 0
+    hi = cdf.shape[0] - 1
+    while hi - lo > 1:
         mid = (lo + hi) // 2
-        go_right = cdf[rows, mid] <= u
-        lo = np.where(go_right, mid, lo)
-        hi = np.where(go_right, hi, mid)
+        if cdf[mid] <= u:
+            lo = mid
+        else:
+            hi = mid
     return lo
+
+
+@kernel
+def _offset_in_bin(cdf, j, u):
+    """``(j + t) / n`` with t in [0, 1] the position of ``u`` between the edges of bin ``j``.
+
+    Capped at the largest float below 1; NaN ``u`` gives NaN.
+    """
+    n = cdf.shape[0] - 1
+    lo = cdf[j]
+    width = cdf[j + 1] - lo
+    # width > 0 for every bin _find_bin returns for u in [0, 1); the guard keeps 0/0 out otherwise.
+    t = (u - lo) / (width if width > 0.0 else 1.0)
+    # Comparisons, not min/max, so that a NaN passes through as in np.clip.
+    if t < 0.0:
+        t = 0.0
+    elif t > 1.0:
+        t = 1.0
+    x = (j + t) / n
+    if x > _ONE_MINUS:
+        x = _ONE_MINUS
+    return x
+
+
+@kernel
+def invert_2d(marginal_cdf, cond_cdf, u0, u1):
+    """Invert a 2D table's CDFs at one point ``(u0, u1)`` of [0, 1)².
+
+    ``u1`` picks the row from the marginal CDF, ``u0`` the column from that
+    row's conditional CDF (:class:`Distribution2D`).
+
+    Parameters
+    ----------
+    marginal_cdf : (n_rows + 1,) float64
+        :attr:`Distribution2D.marginal` ``.cdf``.
+    cond_cdf : (n_rows, n_cols + 1) float64
+        :attr:`Distribution2D.cond_cdf`.
+    u0, u1 : float
+
+    Returns
+    -------
+    x, y : float in [0, 1)
+        The point; ``x`` along the row, ``y`` down the rows.
+    row, col : int
+        The cell it lies in.
+    """
+    row = _find_bin(marginal_cdf, u1)
+    y = _offset_in_bin(marginal_cdf, row, u1)
+    cdf = cond_cdf[row]
+    col = _find_bin(cdf, u0)
+    return _offset_in_bin(cdf, col, u0), y, row, col
+
+
+@kernel
+def _sample_1d(cdf, density, u):
+    """Points ``(N,)``, densities ``(N,)`` and bins ``(N,)`` of a 1D table for ``u (N,)``."""
+    n = u.shape[0]
+    x = np.empty(n)
+    pdf = np.empty(n)
+    bins = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        j = _find_bin(cdf, u[i])
+        x[i] = _offset_in_bin(cdf, j, u[i])
+        pdf[i] = density[j]
+        bins[i] = j
+    return x, pdf, bins
+
+
+@kernel
+def _sample_2d(marginal_cdf, cond_cdf, density, u):
+    """Points ``(N, 2)``, densities ``(N,)`` and cells ``(N, 2)`` of a 2D table for ``u (N, 2)``."""
+    n = u.shape[0]
+    xy = np.empty((n, 2))
+    pdf = np.empty(n)
+    texel = np.empty((n, 2), dtype=np.int64)
+    for i in range(n):
+        x, y, row, col = invert_2d(marginal_cdf, cond_cdf, u[i, 0], u[i, 1])
+        xy[i, 0] = x
+        xy[i, 1] = y
+        pdf[i] = density[row, col]
+        texel[i, 0] = row
+        texel[i, 1] = col
+    return xy, pdf, texel
 
 
 class Distribution1D:
@@ -128,10 +218,8 @@ class Distribution1D:
             The bin ``x`` lies in.
         """
         u = np.asarray(u, dtype=np.float64)
-        rows = np.zeros(u.shape, dtype=np.int64)
-        j = _find_bins(self.cdf[None, :], rows, u)
-        x = _offset_in_bin(self.cdf[None, :], rows, j, u, len(self.func))
-        return x, self._density[j], j
+        x, pdf, j = _sample_1d(self.cdf, self._density, np.ascontiguousarray(u).reshape(-1))
+        return x.reshape(u.shape), pdf.reshape(u.shape), j.reshape(u.shape)
 
     def pdf(self, x) -> np.ndarray:
         """Density ``p(x)`` (1/unit x) at ``x`` ``(...)``; 0 outside [0, 1)."""
@@ -140,15 +228,6 @@ class Distribution1D:
         inside = (x >= 0.0) & (x < 1.0)
         j = np.clip(np.floor(np.where(inside, x, 0.0) * n).astype(np.int64), 0, n - 1)
         return np.where(inside, self._density[j], 0.0)
-
-
-def _offset_in_bin(cdf, rows, j, u, n) -> np.ndarray:
-    """``(j + t) / n`` with t the position of ``u`` between the edges of bin ``j``."""
-    lo = cdf[rows, j]
-    width = cdf[rows, j + 1] - lo
-    # width > 0 for every bin _find_bins returns; the guard only keeps 0/0 out of masked lanes.
-    t = (u - lo) / np.where(width > 0, width, 1.0)
-    return np.minimum((j + np.clip(t, 0.0, 1.0)) / n, _ONE_MINUS)
 
 
 class Distribution2D:
@@ -165,6 +244,13 @@ class Distribution2D:
     func : (n_rows, n_cols) array_like of float
         Finite and >= 0. All zero gives the uniform density.
 
+    Attributes
+    ----------
+    marginal : Distribution1D
+        The density of the rows (row sums over ``n_cols``).
+    cond_cdf : (n_rows, n_cols + 1) float64
+        The normalized CDF of each row along its columns.
+
     References
     ----------
     PBRT 4th ed. §A.5 (``PiecewiseConstant2D``).
@@ -173,7 +259,7 @@ class Distribution2D:
     def __init__(self, func):
         self.func = _as_table("func", func, 2)
         n_rows, n_cols = self.func.shape
-        self._cond_cdf, row_sums = _cdf_rows(self.func)
+        self.cond_cdf, row_sums = _cdf_rows(self.func)
         self.marginal = Distribution1D(row_sums / n_cols)
         self.integral = self.marginal.integral
         if self.integral > 0:
@@ -200,11 +286,13 @@ class Distribution2D:
             ``(row, col)`` of the cell the point lies in.
         """
         u = np.asarray(u, dtype=np.float64)
-        y, _, row = self.marginal.sample_continuous(u[..., 1])
-        n_cols = self.func.shape[1]
-        col = _find_bins(self._cond_cdf, row, u[..., 0])
-        x = _offset_in_bin(self._cond_cdf, row, col, u[..., 0], n_cols)
-        return np.stack([x, y], axis=-1), self._density[row, col], np.stack([row, col], axis=-1)
+        if u.ndim == 0 or u.shape[-1] < 2:
+            raise IndexError(f"u must have shape (..., 2), got shape {u.shape}")
+        lead = u.shape[:-1]
+        # Columns past the second do not drive the sample.
+        pairs = np.ascontiguousarray(u[..., :2]).reshape(-1, 2)
+        xy, pdf, texel = _sample_2d(self.marginal.cdf, self.cond_cdf, self._density, pairs)
+        return xy.reshape(lead + (2,)), pdf.reshape(lead), texel.reshape(lead + (2,))
 
     def pdf(self, xy) -> np.ndarray:
         """Joint density at points ``xy`` ``(..., 2)``; 0 outside [0, 1)²."""

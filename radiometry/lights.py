@@ -30,16 +30,18 @@ References
 from __future__ import annotations
 
 import abc
+import math
 from dataclasses import dataclass, field
 from typing import ClassVar, NamedTuple
 
 import numpy as np
 
-from .distributions import Distribution2D
-from .frames import Frame, spherical_angles
+from .distributions import Distribution2D, invert_2d
+from .frames import Frame
 from .io import load_image
+from .jit import kernel
 from .validation import as_array, as_color, as_directions, as_vectors, check_range, describe
-from .warps import split_unit, square_to_uniform_hemisphere, square_to_uniform_sphere
+from .warps import sphere_point, split_point
 
 __all__ = [
     "Incident",
@@ -375,6 +377,11 @@ class AmbientLight(Light):
 # of its own sampler) and sample, and states in three flags what estimators
 # may assume about it (see estimators.plan).
 #
+# Each operation is one compiled pass over the batch (radiometry.jit). The
+# direction -> region lookup (a half about up, a texel) is one scalar kernel
+# shared by the lookup and the sampling kernels, so a sampled direction gets
+# bit for bit the radiance and density eval and pdf give it.
+#
 # References: [PBR] §12.5 (infinite area lights: uniform and image),
 # §12.6 (light sampling); Veach (1997) §9 (multiple importance sampling).
 
@@ -423,12 +430,253 @@ def _frozen(arr: np.ndarray) -> np.ndarray:
     return arr
 
 
+def _basis(frame: Frame) -> np.ndarray:
+    """The rows ``s, t, n`` of a single frame as a read-only (3, 3) array for the kernels."""
+    return _frozen(np.stack([frame.s, frame.t, frame.n]))
+
+
+def _kernel_rows(a, width: int) -> np.ndarray:
+    """``a (..., width)`` as the C-contiguous, writable float64 ``(M, width)`` the kernels take.
+
+    A read-only input (a frozen vector, a broadcast view) is copied, so that it
+    does not compile a second, read-only signature of each kernel.
+    """
+    rows = np.ascontiguousarray(np.asarray(a, dtype=np.float64).reshape(-1, width))
+    return rows if rows.flags.writeable else rows.copy()
+
+
+def _directions(dirs) -> tuple[np.ndarray, tuple]:
+    """World directions ``(..., 3)`` as kernel rows ``(M, 3)`` and their leading shape."""
+    dirs = np.asarray(dirs, dtype=np.float64)
+    if dirs.ndim == 0 or dirs.shape[-1] != 3:
+        raise ValueError(f"dirs must have shape (..., 3), got shape {dirs.shape}")
+    return _kernel_rows(dirs, 3), dirs.shape[:-1]
+
+
+def _unit_pairs(u) -> np.ndarray:
+    """Points ``u (N, 2)`` (extra columns ignored) as kernel rows ``(N, 2)``."""
+    u = np.asarray(u, dtype=np.float64)
+    if u.ndim != 2 or u.shape[1] < 2:
+        raise IndexError(f"u must have shape (N, 2), got shape {u.shape}")
+    return _kernel_rows(u[:, :2], 2)
+
+
+_TWO_PI = 2.0 * np.pi
+
+
+@kernel
+def _half(up, x, y, z):
+    """1 where world direction ``(x, y, z)`` has ω·up >= 0 (the horizon included), else 0."""
+    return 1 if x * up[0] + y * up[1] + z * up[2] >= 0.0 else 0
+
+
+@kernel
+def _two_sided_lookup(dirs, up, radiance, density):
+    """Radiance ``(N, C)`` and density ``(N,)`` of a light constant on each half about ``up``.
+
+    Parameters
+    ----------
+    dirs : (N, 3) float64
+        World directions.
+    up : (3,) float64
+        Unit zenith.
+    radiance : (2, C) float64
+        Radiance below (row 0) and above (row 1, ω·up >= 0) the horizon;
+        C = 1 (grey) or 3 (RGB).
+    density : (2,) float64
+        Solid-angle density (1/sr) below and above.
+    """
+    n = dirs.shape[0]
+    n_c = radiance.shape[1]
+    L = np.empty((n, n_c))
+    pdf = np.empty(n)
+    for i in range(n):
+        k = _half(up, dirs[i, 0], dirs[i, 1], dirs[i, 2])
+        for c in range(n_c):
+            L[i, c] = radiance[k, c]
+        pdf[i] = density[k]
+    return L, pdf
+
+
+# How a two-sided light draws directions (_Halves.warp).
+_SPHERE = 0       # uniform on the sphere, in world coordinates
+_HEMISPHERE = 1   # uniform on the upper hemisphere
+_SPLIT = 2        # a half chosen with probability p_upper, then uniform in it
+
+
+@kernel
+def _two_sided_sample(u, warp, p_upper, basis, up, radiance, density):
+    """Directions ``(N, 3)``, radiance ``(N, C)`` and density ``(N,)`` of a two-sided light.
+
+    Parameters
+    ----------
+    u : (N, 2) float64 in [0, 1)
+    warp : int
+        ``_SPHERE``, ``_HEMISPHERE`` or ``_SPLIT``.
+    p_upper : float
+        Probability of the upper half (``_SPLIT``).
+    basis : (3, 3) float64
+        Rows ``s, t, n`` of the frame about ``up`` the hemisphere is built in.
+    up, radiance, density
+        As for :func:`_two_sided_lookup`, which gives the radiance and density
+        at the drawn direction.
+
+    References
+    ----------
+    The per-sample forms of :mod:`radiometry.warps` (``sphere_point``,
+    ``split_point``): Archimedes' cylinder map; pbrt-v4's remapped
+    ``SampleDiscrete``.
+    """
+    n = u.shape[0]
+    n_c = radiance.shape[1]
+    wi = np.empty((n, 3))
+    L = np.empty((n, n_c))
+    pdf = np.empty(n)
+    for i in range(n):
+        if warp == _SPHERE:
+            x, y, z = sphere_point(u[i, 0], u[i, 1], True)
+        else:
+            upper, u0 = True, u[i, 0]
+            if warp == _SPLIT:
+                upper, u0 = split_point(u0, p_upper)
+            lx, ly, lz = sphere_point(u0, u[i, 1], False)
+            if not upper:
+                lz = -lz
+            x = lx * basis[0, 0] + ly * basis[1, 0] + lz * basis[2, 0]
+            y = lx * basis[0, 1] + ly * basis[1, 1] + lz * basis[2, 1]
+            z = lx * basis[0, 2] + ly * basis[1, 2] + lz * basis[2, 2]
+        wi[i, 0], wi[i, 1], wi[i, 2] = x, y, z
+        k = _half(up, x, y, z)
+        for c in range(n_c):
+            L[i, c] = radiance[k, c]
+        pdf[i] = density[k]
+    return wi, L, pdf
+
+
+@kernel
+def _mod_2pi(a):
+    """``np.mod(a, 2π)`` bit for bit, in [0, 2π] (2π itself when a tiny negative ``a`` rounds up).
+
+    ``np.mod`` and Python's ``%`` take the exact ``fmod`` and add 2π to a
+    negative remainder. On (−2π, 4π), where the angles here lie, that remainder
+    is ``a``, ``a − 2π`` (exact by Sterbenz's lemma) or ``a + 2π``, so one
+    addition replaces the slower ``fmod``; ``+ 0.0`` turns −0 into the +0 of ``%``.
+    """
+    if a < 0.0:
+        if a > -_TWO_PI:
+            return a + _TWO_PI
+    elif a < _TWO_PI:
+        return a + 0.0
+    elif a < 2.0 * _TWO_PI:
+        return a - _TWO_PI
+    return a % _TWO_PI
+
+
+@kernel
+def _texel_of(basis, rot, h, w, x, y, z):
+    """(row, column) of the texel of an H × W map that world direction ``(x, y, z)`` falls in.
+
+    With ``(x', y', z')`` the direction in the map's frame (``basis`` rows
+    ``s, t, up``), θ = atan2(sqrt(x'² + y'²), z') and φ = atan2(y', x') − rot
+    (``rot`` in radians) reduced to [0, 2π]; each bin is found by truncation,
+    the last row and column closed (θ = π, and φ = 2π by rounding).
+
+    Raises
+    ------
+    ValueError
+        For a NaN direction, which has no texel.
+    """
+    # Summed in the order of numpy's einsum (Frame.to_local), whose lanes start
+    # at +0.0: a pole gets φ = atan2(+0, +0) = 0, never atan2(±0, −0) = ±π.
+    lx = ((0.0 + x * basis[0, 0]) + z * basis[0, 2]) + (0.0 + y * basis[0, 1])
+    ly = ((0.0 + x * basis[1, 0]) + z * basis[1, 2]) + (0.0 + y * basis[1, 1])
+    lz = ((0.0 + x * basis[2, 0]) + z * basis[2, 2]) + (0.0 + y * basis[2, 1])
+    # atan2 stays accurate at both poles, where arccos(z) loses half of the digits.
+    theta = math.atan2(math.sqrt(lx * lx + ly * ly), lz)
+    phi = _mod_2pi(_mod_2pi(math.atan2(ly, lx)) - rot)
+    fr = theta * (h / math.pi)
+    fc = phi * (w / _TWO_PI)
+    if not (fr >= 0.0 and fc >= 0.0):
+        raise ValueError("dirs has a NaN direction, which falls in no texel")
+    return min(int(fr), h - 1), min(int(fc), w - 1)
+
+
+@kernel
+def _envmap_lookup(dirs, basis, rot, image, density):
+    """Radiance ``(N, 3)`` and density ``(N,)`` of an environment map at world directions.
+
+    Parameters
+    ----------
+    dirs : (N, 3) float64
+    basis : (3, 3) float64
+        Rows ``s, t, up`` of the map's frame.
+    rot : float
+        The map's rotation about ``up``, radians.
+    image : (H, W, 3) float64
+        Radiance per texel.
+    density : (H, W) float64
+        Solid-angle density per texel, 1/sr.
+    """
+    n = dirs.shape[0]
+    h, w = density.shape
+    L = np.empty((n, 3))
+    pdf = np.empty(n)
+    for i in range(n):
+        row, col = _texel_of(basis, rot, h, w, dirs[i, 0], dirs[i, 1], dirs[i, 2])
+        for c in range(3):
+            L[i, c] = image[row, col, c]
+        pdf[i] = density[row, col]
+    return L, pdf
+
+
+@kernel
+def _envmap_sample(u, basis, rot, marginal_cdf, cond_cdf, cos_edges, image, density):
+    """Directions ``(N, 3)``, radiance ``(N, 3)`` and density ``(N,)`` drawn from an environment map.
+
+    A texel is chosen by inverting the table's CDFs (:func:`invert_2d`), the
+    direction is uniform in solid angle inside it (φ uniform, cos θ uniform
+    between the row's edges ``cos_edges (H + 1,)``), and the radiance and
+    density are looked up at that direction (:func:`_texel_of`). Other
+    parameters as for :func:`_envmap_lookup`.
+    """
+    n = u.shape[0]
+    h, w = density.shape
+    wi = np.empty((n, 3))
+    L = np.empty((n, 3))
+    pdf = np.empty(n)
+    for i in range(n):
+        x, y, row, _ = invert_2d(marginal_cdf, cond_cdf, u[i, 0], u[i, 1])
+        # Position inside the row, uniform in cos θ: uniform in solid angle within the texel.
+        frac = y * h - row
+        if frac < 0.0:
+            frac = 0.0
+        elif frac > 1.0:
+            frac = 1.0
+        c0, c1 = cos_edges[row], cos_edges[row + 1]
+        cos_t = c0 + frac * (c1 - c0)
+        s2 = (1.0 - cos_t) * (1.0 + cos_t)
+        sin_t = math.sqrt(0.0 if s2 < 0.0 else s2)
+        phi = _TWO_PI * x + rot
+        lx, ly, lz = sin_t * math.cos(phi), sin_t * math.sin(phi), cos_t
+        wx = lx * basis[0, 0] + ly * basis[1, 0] + lz * basis[2, 0]
+        wy = lx * basis[0, 1] + ly * basis[1, 1] + lz * basis[2, 1]
+        wz = lx * basis[0, 2] + ly * basis[1, 2] + lz * basis[2, 2]
+        wi[i, 0], wi[i, 1], wi[i, 2] = wx, wy, wz
+        row, col = _texel_of(basis, rot, h, w, wx, wy, wz)
+        for c in range(3):
+            L[i, c] = image[row, col, c]
+        pdf[i] = density[row, col]
+    return wi, L, pdf
+
+
 class HemisphericalLight(Light):
     """A distant light whose radiance depends on direction only.
 
     Methods take world-space unit directions and are the estimators' inner
     loop: they do not validate their arguments (the constructors and the
-    scene loader do).
+    scene loader do). Each is one compiled pass over the batch;
+    :meth:`eval_pdf` gives the radiance and the density at the same
+    directions from a single lookup.
 
     Attributes
     ----------
@@ -448,13 +696,25 @@ class HemisphericalLight(Light):
     is_smooth: ClassVar[bool] = False
     is_peaked: ClassVar[bool] = False
 
-    @abc.abstractmethod
     def eval(self, dirs: np.ndarray) -> np.ndarray:
         """Radiance arriving from world directions ``dirs`` (N, 3): (N,) grey or (N, 3) RGB."""
+        return self.eval_pdf(dirs)[0]
 
-    @abc.abstractmethod
     def pdf(self, dirs: np.ndarray) -> np.ndarray:
         """Solid-angle density (1/sr) of :meth:`sample` at world directions ``dirs`` (N, 3): (N,)."""
+        return self.eval_pdf(dirs)[1]
+
+    @abc.abstractmethod
+    def eval_pdf(self, dirs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`eval` and :meth:`pdf` at world directions ``dirs`` (N, 3), from one lookup.
+
+        Returns
+        -------
+        L : (N,) or (N, 3) float
+            Radiance, as :meth:`eval`.
+        pdf : (N,) float
+            Solid-angle density, 1/sr, as :meth:`pdf`.
+        """
 
     def sample(self, points: np.ndarray, u: np.ndarray):
         """Directions toward the light drawn with density :meth:`pdf`.
@@ -483,16 +743,75 @@ class HemisphericalLight(Light):
         (the horizon, a texel edge) gets the value and density every other
         caller of :meth:`eval` and :meth:`pdf` sees.
         """
-        wi = self._warp(np.asarray(u, dtype=np.float64))
-        return wi, self.eval(wi), self.pdf(wi)
+        return self._sample(_unit_pairs(u))
 
     @abc.abstractmethod
-    def _warp(self, u: np.ndarray) -> np.ndarray:
-        """World directions (N, 3) for points ``u`` (N, 2)."""
+    def _sample(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(wi, L, pdf)`` of :meth:`sample` for kernel rows ``u`` (N, 2)."""
+
+
+class _Halves(NamedTuple):
+    """What the two-sided kernels need to know about a dome or sky/ground light.
+
+    Attributes
+    ----------
+    up : (3,) float64
+        Unit zenith; ω·up >= 0 is the upper half.
+    basis : (3, 3) float64
+        Rows ``s, t, n`` of the frame about ``up`` the hemisphere is drawn in.
+    warp : int
+        ``_SPHERE``, ``_HEMISPHERE`` or ``_SPLIT``.
+    p_upper : float
+        Probability that ``_SPLIT`` draws from the upper half.
+    radiance : (2, C) float64
+        Radiance below (row 0) and above (row 1) the horizon; C = 1 for a
+        grey light, 3 for RGB.
+    density : (2,) float64
+        Solid-angle density below and above, 1/sr.
+    colour_shape : tuple
+        ``()`` (grey) or ``(3,)``: the trailing shape of ``eval``.
+    """
+
+    up: np.ndarray
+    basis: np.ndarray
+    warp: int
+    p_upper: float
+    radiance: np.ndarray
+    density: np.ndarray
+    colour_shape: tuple
+
+
+def _make_halves(up, warp, p_upper, upper, lower, pdf_upper, pdf_lower) -> _Halves:
+    """A :class:`_Halves` from radiances that are floats or (3,) (grey when both are floats)."""
+    grey = np.ndim(upper) == 0 and np.ndim(lower) == 0
+    width = 1 if grey else 3
+    radiance = np.stack([np.broadcast_to(lower, (width,)), np.broadcast_to(upper, (width,))]).astype(np.float64)
+    return _Halves(up, _basis(_up_frame(up)), warp, float(p_upper), _frozen(radiance),
+                   _frozen(np.array([pdf_lower, pdf_upper], dtype=np.float64)), () if grey else (3,))
+
+
+class _TwoSided(HemisphericalLight):
+    """A light constant on each half of the sphere about ``up`` (dome, sky/ground).
+
+    Subclasses set ``_halves`` in ``__post_init__``.
+    """
+
+    _halves: _Halves
+
+    def eval_pdf(self, dirs):
+        d, lead = _directions(dirs)
+        h = self._halves
+        L, pdf = _two_sided_lookup(d, h.up, h.radiance, h.density)
+        return L.reshape(lead + h.colour_shape), pdf.reshape(lead)
+
+    def _sample(self, u):
+        h = self._halves
+        wi, L, pdf = _two_sided_sample(u, h.warp, h.p_upper, h.basis, h.up, h.radiance, h.density)
+        return wi, L.reshape((len(u),) + h.colour_shape), pdf
 
 
 @dataclass(frozen=True, eq=False)
-class DomeLight(HemisphericalLight):
+class DomeLight(_TwoSided):
     """Constant radiance over the whole sphere or over the hemisphere about ``up``.
 
     Parameters
@@ -522,7 +841,7 @@ class DomeLight(HemisphericalLight):
     radiance: float | np.ndarray = 1.0
     up: np.ndarray = (0.0, 0.0, 1.0)
     upper_only: bool = False
-    _frame: Frame = field(init=False, repr=False)
+    _halves: _Halves = field(init=False, repr=False)
 
     def __post_init__(self):
         object.__setattr__(self, "radiance", _frozen_color("radiance", self.radiance))
@@ -530,36 +849,21 @@ class DomeLight(HemisphericalLight):
         if not isinstance(self.upper_only, (bool, np.bool_)):
             raise ValueError(f"upper_only must be true or false, got {self.upper_only!r}")
         object.__setattr__(self, "upper_only", bool(self.upper_only))
-        object.__setattr__(self, "_frame", _up_frame(self.up))
+        if self.upper_only:
+            halves = _make_halves(self.up, _HEMISPHERE, 1.0, self.radiance, 0.0 * self.radiance, 0.5 / np.pi, 0.0)
+        else:
+            # The same radiance and density on both halves, drawn on the whole sphere.
+            halves = _make_halves(self.up, _SPHERE, 1.0, self.radiance, self.radiance, 0.25 / np.pi, 0.25 / np.pi)
+        object.__setattr__(self, "_halves", halves)
 
     @property
     def is_uniform(self) -> bool:
         """True for the full-sphere dome, where ``L_o = albedo · L`` is exact."""
         return not self.upper_only
 
-    def _lit(self, dirs: np.ndarray) -> np.ndarray:
-        if not self.upper_only:
-            return np.ones(len(dirs), dtype=bool)
-        return dirs @ self.up >= 0.0
-
-    def eval(self, dirs):
-        """``L`` from every lit direction, 0 below the horizon of an upper-only dome: (N,) or (N, 3)."""
-        return _scale(self._lit(dirs).astype(np.float64), self.radiance)
-
-    def pdf(self, dirs):
-        """1/(4π) everywhere (full dome), or 1/(2π) above the horizon and 0 below: (N,)."""
-        if not self.upper_only:
-            return np.full(len(dirs), 0.25 / np.pi)
-        return np.where(self._lit(dirs), 0.5 / np.pi, 0.0)
-
-    def _warp(self, u):
-        if not self.upper_only:
-            return square_to_uniform_sphere(u)
-        return self._frame.to_world(square_to_uniform_hemisphere(u))
-
 
 @dataclass(frozen=True, eq=False)
-class SkyLight(HemisphericalLight):
+class SkyLight(_TwoSided):
     """Radiance ``sky`` from above the horizon about ``up``, ``ground`` from below.
 
     The horizon itself (ω·up = 0, a set of measure zero) belongs to the sky.
@@ -594,8 +898,8 @@ class SkyLight(HemisphericalLight):
     sky: float | np.ndarray = 1.0
     ground: float | np.ndarray = 0.0
     up: np.ndarray = (0.0, 0.0, 1.0)
-    _frame: Frame = field(init=False, repr=False)
     _p_sky: float = field(init=False, repr=False)
+    _halves: _Halves = field(init=False, repr=False)
 
     def __post_init__(self):
         sky = _frozen_color("sky", self.sky)
@@ -603,10 +907,12 @@ class SkyLight(HemisphericalLight):
         object.__setattr__(self, "sky", sky)
         object.__setattr__(self, "ground", ground)
         object.__setattr__(self, "up", _frozen_vector3("up", self.up, unit=True))
-        object.__setattr__(self, "_frame", _up_frame(self.up))
         y_sky, y_ground = float(luminance(sky)), float(luminance(ground))
         total = y_sky + y_ground
-        object.__setattr__(self, "_p_sky", y_sky / total if total > 0 else 0.5)
+        p = y_sky / total if total > 0 else 0.5
+        object.__setattr__(self, "_p_sky", p)
+        halves = _make_halves(self.up, _SPLIT, p, sky, ground, p * (0.5 / np.pi), (1.0 - p) * (0.5 / np.pi))
+        object.__setattr__(self, "_halves", halves)
 
     @property
     def is_uniform(self) -> bool:
@@ -617,25 +923,6 @@ class SkyLight(HemisphericalLight):
     def sky_probability(self) -> float:
         """Probability that :meth:`sample` draws from the sky hemisphere."""
         return self._p_sky
-
-    def eval(self, dirs):
-        """``sky`` where ω·up >= 0, ``ground`` below: (N,) or (N, 3)."""
-        above = dirs @ self.up >= 0.0
-        if np.ndim(self.sky) == 0 and np.ndim(self.ground) == 0:
-            return np.where(above, self.sky, self.ground)
-        return np.where(above[:, None], np.broadcast_to(self.sky, (3,)), np.broadcast_to(self.ground, (3,)))
-
-    def pdf(self, dirs):
-        """``p / (2π)`` above the horizon, ``(1 − p) / (2π)`` below: (N,)."""
-        above = dirs @ self.up >= 0.0
-        return np.where(above, self._p_sky, 1.0 - self._p_sky) * (0.5 / np.pi)
-
-    def _warp(self, u):
-        # One number picks the half and, rescaled within its branch, still drives the warp.
-        sky, u0 = split_unit(u[:, 0], self._p_sky)
-        local = square_to_uniform_hemisphere(np.stack([u0, u[:, 1]], axis=-1))
-        local[:, 2] = np.where(sky, local[:, 2], -local[:, 2])
-        return self._frame.to_world(local)
 
 
 @dataclass(frozen=True, eq=False)
@@ -681,7 +968,9 @@ class EnvMapLight(HemisphericalLight):
     up : (3,) array_like of float
         The map's zenith (row 0), stored normalized.
     rotation : float
-        Rotation of the map about ``up``, degrees, counterclockwise.
+        Rotation of the map about ``up``, degrees, counterclockwise; stored
+        reduced exactly to (−360, 360) by ``math.fmod``, so that a huge angle
+        keeps the map's azimuth instead of losing it to rounding.
 
     References
     ----------
@@ -693,7 +982,10 @@ class EnvMapLight(HemisphericalLight):
     up: np.ndarray = (0.0, 0.0, 1.0)
     rotation: float = 0.0
     _frame: Frame = field(init=False, repr=False)
+    _basis: np.ndarray = field(init=False, repr=False)
+    _rot: float = field(init=False, repr=False)
     _luma: np.ndarray = field(init=False, repr=False)
+    _density: np.ndarray = field(init=False, repr=False)
     _cos_edges: np.ndarray = field(init=False, repr=False)
     _dist: Distribution2D = field(init=False, repr=False)
     _power: float = field(init=False, repr=False)
@@ -711,16 +1003,20 @@ class EnvMapLight(HemisphericalLight):
             raise ValueError(f"rotation must be a scalar (degrees), got {describe(rot)}")
         object.__setattr__(self, "image", _frozen(img.copy()))
         object.__setattr__(self, "up", _frozen_vector3("up", self.up, unit=True))
-        object.__setattr__(self, "rotation", float(rot))
+        object.__setattr__(self, "rotation", math.fmod(float(rot), 360.0))
         object.__setattr__(self, "_frame", _up_frame(self.up))
+        object.__setattr__(self, "_basis", _basis(self._frame))
+        object.__setattr__(self, "_rot", float(np.deg2rad(self.rotation)))
         h, w = img.shape[:2]
         luma = luminance(img)
         cos_edges = _cos_edges(h)
         texel_sr = _texel_solid_angles(h, w)
+        power = float(np.sum(luma * texel_sr[:, None]))
         object.__setattr__(self, "_luma", _frozen(luma))
+        object.__setattr__(self, "_density", _frozen(luma / power))
         object.__setattr__(self, "_cos_edges", _frozen(cos_edges))
         object.__setattr__(self, "_dist", Distribution2D(luma * texel_sr[:, None]))
-        object.__setattr__(self, "_power", float(np.sum(luma * texel_sr[:, None])))
+        object.__setattr__(self, "_power", power)
 
     def __repr__(self) -> str:
         h, w = self.resolution
@@ -754,37 +1050,21 @@ class EnvMapLight(HemisphericalLight):
         return self.image.shape[:2]
 
     # -- the light ------------------------------------------------------------
-    def _texel(self, dirs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(row, column) of the texel each world direction falls in, (N,) int64 each."""
-        h, w = self.image.shape[:2]
-        theta, phi = spherical_angles(self._frame.to_local(dirs))
-        phi = np.mod(phi - np.deg2rad(self.rotation), 2.0 * np.pi)
-        row = np.minimum((theta * (h / np.pi)).astype(np.int64), h - 1)
-        col = np.minimum((phi * (w / (2.0 * np.pi))).astype(np.int64), w - 1)
-        return row, col
+    def eval_pdf(self, dirs):
+        """The radiance of the texel each direction falls in, (N, 3), and ``Y(texel) / Σ Y ΔΩ`` (1/sr), (N,).
 
-    def eval(self, dirs):
-        """The radiance of the texel each direction falls in: (N, 3)."""
-        row, col = self._texel(dirs)
-        return self.image[row, col]
+        Raises
+        ------
+        ValueError
+            For a NaN direction, which falls in no texel (raised by the kernel).
+        """
+        d, lead = _directions(dirs)
+        L, pdf = _envmap_lookup(d, self._basis, self._rot, self.image, self._density)
+        return L.reshape(lead + (3,)), pdf.reshape(lead)
 
-    def pdf(self, dirs):
-        """``Y(texel) / Σ Y ΔΩ`` (1/sr): (N,)."""
-        row, col = self._texel(dirs)
-        return self._luma[row, col] / self._power
-
-    def _warp(self, u):
-        h = self.image.shape[0]
-        xy, _, texel = self._dist.sample_continuous(u)
-        row = texel[:, 0]
-        # Position inside the row, uniform in cos θ: uniform in solid angle within the texel.
-        frac = np.clip(xy[:, 1] * h - row, 0.0, 1.0)
-        c0, c1 = self._cos_edges[row], self._cos_edges[row + 1]
-        cos_t = c0 + frac * (c1 - c0)
-        sin_t = np.sqrt(np.maximum((1.0 - cos_t) * (1.0 + cos_t), 0.0))
-        phi = 2.0 * np.pi * xy[:, 0] + np.deg2rad(self.rotation)
-        local = np.stack([sin_t * np.cos(phi), sin_t * np.sin(phi), cos_t], axis=-1)
-        return self._frame.to_world(local)
+    def _sample(self, u):
+        return _envmap_sample(u, self._basis, self._rot, self._dist.marginal.cdf, self._dist.cond_cdf,
+                              self._cos_edges, self.image, self._density)
 
     # -- construction -----------------------------------------------------------
     @classmethod
@@ -879,10 +1159,12 @@ class EnvMapLight(HemisphericalLight):
         rot = check_range("rotation", rotation)
         if rot.ndim:
             raise ValueError(f"rotation must be a scalar (degrees), got {describe(rot)}")
+        # Reduced exactly, as the light stores it: a huge angle would lose the sun's azimuth to rounding.
+        rot = math.fmod(float(rot), 360.0)
         # The sun in the map's own coordinates, so it lands where eval looks.
         sun = _up_frame(_frozen_vector3("up", up, unit=True)).to_local(sun_dir)
         sun_theta = float(np.arctan2(np.hypot(sun[0], sun[1]), sun[2]))
-        sun_phi = float(np.arctan2(sun[1], sun[0])) - np.deg2rad(float(rot))
+        sun_phi = float(np.arctan2(sun[1], sun[0])) - np.deg2rad(rot)
 
         k = 8
         sub = (np.arange(k) + 0.5) / k
@@ -914,7 +1196,7 @@ class EnvMapLight(HemisphericalLight):
                 f"{sun_sr / texel_sr[sun_row]:.2g} texels at resolution ({h}, {w}); raise the resolution or sun_angle"
             )
         image = sky[:, None, :] + (coverage * (sun_sr / covered))[:, :, None] * sun_l
-        return cls(image, up=up, rotation=float(rot))
+        return cls(image, up=up, rotation=rot)
 
 
 def _cos_edges(h: int) -> np.ndarray:
