@@ -182,11 +182,11 @@ class Preset:
 
 QUICK = Preset("quick", width=128, rate_spp=16, rate_repeats=3, screen_width=64, screen_spp=(4, 16),
                ref_seconds=45.0, ref_batches=8, ref_max_spp=4096, check_seconds=12.0, curve_seconds=8.0,
-               curve_max_spp=4096, envmap_upsample=4, memory_width=64, memory_spp=(256, 2048, 8192),
+               curve_max_spp=4096, envmap_upsample=4, memory_width=64, memory_spp=(128, 512, 8192),
                profile_spp=8)
 FULL = Preset("full", width=256, rate_spp=32, rate_repeats=5, screen_width=128, screen_spp=(8, 32),
               ref_seconds=600.0, ref_batches=8, ref_max_spp=1 << 13, check_seconds=240.0, curve_seconds=180.0,
-              curve_max_spp=1 << 13, envmap_upsample=8, memory_width=128, memory_spp=(128, 1024, 8192),
+              curve_max_spp=1 << 13, envmap_upsample=8, memory_width=128, memory_spp=(64, 256, 8192),
               profile_spp=16)
 
 
@@ -288,12 +288,12 @@ def _cpu() -> float:
     return r.ru_utime + r.ru_stime
 
 
-def lab_render(scene, spp: int, estimator: str, sampler: str, seed: int):
-    """``(image, wall seconds, CPU seconds)`` of one lab render."""
+def lab_render(scene, spp: int, estimator: str, sampler: str, seed: int, threads: int | None = None):
+    """``(image, wall seconds, CPU seconds)`` of one lab render (all cores unless ``threads``)."""
     from radiometry.render import render
 
     c0, t0 = _cpu(), time.perf_counter()
-    r = render(scene, spp=spp, estimator=estimator, sampler=sampler, seed=seed, progress=False)
+    r = render(scene, spp=spp, estimator=estimator, sampler=sampler, seed=seed, progress=False, threads=threads)
     return r.image, time.perf_counter() - t0, _cpu() - c0
 
 
@@ -1110,7 +1110,9 @@ def _embree_run(scene, *args, **kwargs):
 
 
 def profile(scene, spp: int) -> dict:
-    """cProfile of one lab render (MIS, independent) with a one-thread ray caster.
+    """cProfile of one lab render (MIS, independent) on one thread (tiles and rays).
+
+    cProfile sees only the calling thread, so tiles must not run on a pool.
 
     Time is attributed to the lab module whose code runs it: a function
     outside the lab (numpy's Python wrappers, scipy) passes its own time up
@@ -1126,13 +1128,13 @@ def profile(scene, spp: int) -> dict:
     # shim makes its time a profile entry of its own.
     caster._scene = _EmbreeShim(caster._scene)
     object.__setattr__(fresh, "_caster", caster)
-    lab_render(fresh, 1, "mis", "independent", 0)  # warm-up (lazy imports, caches)
+    lab_render(fresh, 1, "mis", "independent", 0, threads=1)  # warm-up (lazy imports, caches)
     t0 = time.perf_counter()
-    lab_render(fresh, spp, "mis", "independent", 0)
+    lab_render(fresh, spp, "mis", "independent", 0, threads=1)
     plain = time.perf_counter() - t0
     pr = cProfile.Profile()
     pr.enable()
-    lab_render(fresh, spp, "mis", "independent", 0)
+    lab_render(fresh, spp, "mis", "independent", 0, threads=1)
     pr.disable()
     st = pstats.Stats(pr)
     stats = st.stats
@@ -1578,7 +1580,7 @@ def format_summary(result: dict) -> str:
     for name, p in (result.get("profile") or {}).items():
         tot = p["seconds_profiled"]
         lines.append(f"Profile {name} (spp {p['spp']}, {p['seconds_unprofiled']:.2f} s unprofiled, "
-                     f"{tot:.2f} s profiled; one ray thread)")
+                     f"{tot:.2f} s profiled; one thread)")
         lines.append("  by module: " + ", ".join(f"{k} {v / tot:.0%}" for k, v in p["by_module_seconds"].items()
                                                 if v >= 0.005 * tot))
         lines.append("  phases (cumulative): " + ", ".join(f"{k.strip()} {v / tot:.0%}"

@@ -175,7 +175,8 @@ def _cmd_render(args) -> int:
         raise UsageError(f"--exposure must be a finite number > 0, got {args.exposure}")
     _check_writable(args.out, "--out")
     scene = load_scene(args.scene)
-    result = render(scene, **_scene_overrides(args), progress=None if not args.quiet else False)
+    result = render(scene, **_scene_overrides(args), threads=args.threads,
+                    progress=None if not args.quiet else False)
     save_image(args.out, result.image, exposure=args.exposure)
     summary = result.summary()
     summary["out"] = args.out
@@ -238,6 +239,8 @@ def _add_scene_verbs(sub) -> None:
     p.add_argument("--shading", choices=SHADING_MODES, help="flat, gouraud, phong or exact")
     p.add_argument("--exposure", type=float, default=1.0, help="exposure multiplier for .png previews")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--threads", type=_positive, help="tiles rendered at once (default: the CPU count; "
+                   "the image does not depend on it)")
     estimation(p)
     p.set_defaults(func=_cmd_render)
 

@@ -27,6 +27,7 @@ import numpy as np
 
 from .brdfs import BRDF, Flags, Lambert
 from .frames import Frame, dot
+from .jit import kernel
 from .warps import (
     square_to_cosine_hemisphere,
     square_to_cosine_hemisphere_pdf,
@@ -106,13 +107,42 @@ def make_surface(p, ng, ns, tangent, wo, material, *, two_sided: bool = True) ->
         Tangent hints (zero where unknown: an arbitrary frame is used).
     material : (N,) int
     """
-    if two_sided:
-        side = np.where(dot(ng, wo) < 0.0, -1.0, 1.0)[:, None]
-        ng = ng * side
-        ns = ns * side
-    # A shading normal on the far side of the geometric one (bad mesh normals) is unusable.
-    ns = np.where((dot(ns, ng) > 0.0)[:, None], ns, ng)
+    ng, ns = _orient_normals(np.ascontiguousarray(ng, dtype=np.float64), np.ascontiguousarray(ns, dtype=np.float64),
+                             np.ascontiguousarray(wo, dtype=np.float64), two_sided)
     return Surface(p, ng, Frame.from_normal_tangent(ns, tangent), wo, np.asarray(material, dtype=np.int64))
+
+
+@kernel
+def _orient_normals(ng, ns, wo, two_sided):
+    """Geometric and shading normals turned toward ``wo`` (two-sided), in one pass.
+
+    A shading normal on the far side of the geometric one (bad mesh normals)
+    is unusable and replaced by the geometric normal.
+
+    Parameters
+    ----------
+    ng, ns, wo : (N, 3) float64
+    two_sided : bool
+
+    Returns
+    -------
+    ng, ns : (N, 3) float64
+        New arrays.
+    """
+    n = ng.shape[0]
+    ng_out = np.empty((n, 3))
+    ns_out = np.empty((n, 3))
+    for i in range(n):
+        side = 1.0
+        if two_sided and ng[i, 0] * wo[i, 0] + ng[i, 1] * wo[i, 1] + ng[i, 2] * wo[i, 2] < 0.0:
+            side = -1.0
+        for k in range(3):
+            ng_out[i, k] = ng[i, k] * side
+            ns_out[i, k] = ns[i, k] * side
+        if not ns_out[i, 0] * ng_out[i, 0] + ns_out[i, 1] * ng_out[i, 1] + ns_out[i, 2] * ng_out[i, 2] > 0.0:
+            for k in range(3):
+                ns_out[i, k] = ng_out[i, k]
+    return ng_out, ns_out
 
 
 class HemisphereSum:
@@ -135,6 +165,12 @@ class HemisphereSum:
 
     def pdf(self, dirs: np.ndarray) -> np.ndarray:
         return sum(light.pdf(dirs) for light in self.lights) / len(self.lights)
+
+    def eval_pdf(self, dirs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`eval` (N, 3) and :meth:`pdf` (N,) at ``dirs``, one lookup per light."""
+        pairs = [light.eval_pdf(dirs) for light in self.lights]
+        radiance = sum(_rgb(li, len(dirs)) for li, _ in pairs)
+        return radiance, sum(pdf for _, pdf in pairs) / len(self.lights)
 
     def sample(self, points: np.ndarray, u: np.ndarray):
         """``(wi (N, 3), L (N, 3), pdf (N,))`` of the mixture."""
@@ -272,10 +308,37 @@ def plan(scene, brdf: BRDF, estimator: str, hemi: HemisphereSum, *, on_surface: 
     return Plan("mis", f"neither the lobe (width {width:.2g} rad) nor the light dominates")
 
 
-def _power_heuristic(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    a2, b2 = a * a, b * b
-    s = a2 + b2
-    return np.where(s > 0, a2 / np.where(s > 0, s, 1.0), 0.0)
+@kernel
+def _accumulate(out, value, radiance, scale, pdf, other_pdf, ok, mis):
+    """``out += value * radiance * scale * w`` where ``ok``, one pass; (N, 3) in place.
+
+    ``w`` is Veach's power heuristic (β = 2) of this strategy's ``pdf``
+    against the other strategy's ``other_pdf`` where ``mis`` is true, and 1
+    elsewhere (a single strategy, or a delta sample the other strategy
+    cannot produce).
+
+    Parameters
+    ----------
+    out : (N, 3) float64
+    value, radiance : (N, 3) float64
+        BRDF factor (f, or the sampler's weight f cos / pdf) and incident radiance.
+    scale, pdf, other_pdf : (N,) float64
+    ok, mis : (N,) bool
+
+    References
+    ----------
+    Veach (1997), eq. 9.13 (power heuristic).
+    """
+    for i in range(out.shape[0]):
+        if not ok[i]:
+            continue
+        w = scale[i]
+        if mis[i]:
+            a2 = pdf[i] * pdf[i]
+            total = a2 + other_pdf[i] * other_pdf[i]
+            w = w * (a2 / total) if total > 0.0 else 0.0
+        for k in range(3):
+            out[i, k] += value[i, k] * radiance[i, k] * w
 
 
 def _eval_world(brdf: BRDF, surf: Surface, wo_l: np.ndarray, wi_w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -298,7 +361,8 @@ def _hemisphere_term(scene, brdf, surf, wo_l, strategy, u, hemi, shadows, caster
         if shadows and mask.any():
             idx = np.flatnonzero(mask)
             mask = mask.copy()
-            mask[idx] = caster.visible_dirs(surf.p[idx], surf.ng[idx], wi_w[idx])
+            # Unit directions and normals by construction: the caster's unchecked query.
+            mask[idx] = caster._visible_dirs(surf.p[idx], surf.ng[idx], wi_w[idx])
         return mask
 
     if strategy in ("uniform", "cosine"):
@@ -306,32 +370,31 @@ def _hemisphere_term(scene, brdf, surf, wo_l, strategy, u, hemi, shadows, caster
         wi_l = warp(u[:, 0:2])
         pdf = np.full(n, _INV_2PI) if strategy == "uniform" else square_to_cosine_hemisphere_pdf(wi_l)
         wi_w = surf.frame.to_world(wi_l)
-        f = _rgb(brdf.eval(wo_l, wi_l), n)
         ok = visible(wi_w, (pdf > 0) & (wi_l[:, 2] > 0))
-        scale = np.where(ok, wi_l[:, 2] / np.where(pdf > 0, pdf, 1.0), 0.0)
-        return f * hemi.eval(wi_w) * scale[:, None]
+        scale = wi_l[:, 2] / np.where(pdf > 0, pdf, 1.0)
+        _accumulate(out, _rgb(brdf.eval(wo_l, wi_l), n), hemi.eval(wi_w), scale, pdf, pdf, ok, np.zeros(n, bool))
+        return out
 
     if strategy in ("brdf", "mis"):
         s = brdf.sample(wo_l, u[:, _BRDF_U])
         wi_w = surf.frame.to_world(s.wi)
         ok = visible(wi_w, s.pdf > 0)
-        if ok.any():
-            w = _rgb(s.weight, n)[ok] * hemi.eval(wi_w[ok])
-            if strategy == "mis":
-                mis = np.where(s.delta[ok], 1.0, _power_heuristic(s.pdf[ok], hemi.pdf(wi_w[ok])))
-                w = w * mis[:, None]
-            out[ok] += w
+        # The lights are looked up at every row (cheaper than gathering the
+        # visible ones); an invalid sample's direction need not be a unit vector.
+        wi_w = np.where((s.pdf > 0)[:, None], wi_w, surf.ng)
+        li, other = hemi.eval_pdf(wi_w)
+        mis = ~s.delta if strategy == "mis" else np.zeros(n, bool)
+        _accumulate(out, _rgb(s.weight, n), li, np.ones(n), s.pdf, other, ok, mis)
 
     if strategy in ("light", "mis"):
         wi_w, li, pdf = hemi.sample(surf.p, u[:, _LIGHT_U])
         wi_l = surf.frame.to_local(wi_w)  # once: the MIS weight below needs it too
-        f, cos_i = _rgb(brdf.eval(wo_l, wi_l), n), wi_l[:, 2]
+        cos_i = wi_l[:, 2]
         ok = visible(wi_w, (pdf > 0) & (cos_i > 0))
-        if ok.any():
-            w = f[ok] * li[ok] * (cos_i[ok] / pdf[ok])[:, None]
-            if strategy == "mis":
-                w = w * _power_heuristic(pdf[ok], brdf.pdf(wo_l[ok], wi_l[ok]))[:, None]
-            out[ok] += w
+        other = brdf.pdf(wo_l, wi_l) if strategy == "mis" else pdf
+        scale = cos_i / np.where(pdf > 0, pdf, 1.0)
+        _accumulate(out, _rgb(brdf.eval(wo_l, wi_l), n), li, scale, pdf, other,
+                    ok, np.full(n, strategy == "mis"))
     return out
 
 
@@ -350,9 +413,10 @@ def _discrete_term(scene, brdf, surf, wo_l, shadows, caster) -> np.ndarray:
         if shadows and reach.any():
             idx = np.flatnonzero(reach)
             if np.all(np.isinf(inc.distance[idx])):
-                vis = caster.visible_dirs(surf.p[idx], surf.ng[idx], inc.wi[idx])
+                vis = caster._visible_dirs(surf.p[idx], surf.ng[idx], inc.wi[idx])
             else:
-                vis = caster.visible(surf.p[idx], surf.ng[idx], np.broadcast_to(light.position, (len(idx), 3)))
+                target = np.repeat(np.asarray(light.position, dtype=np.float64)[None], len(idx), axis=0)
+                vis = caster._visible(surf.p[idx], surf.ng[idx], target)
             reach[idx] = vis
         out += np.where(reach[:, None], f * e * np.maximum(cos_i, 0.0)[:, None], 0.0)
     return out

@@ -3,9 +3,10 @@
 A render walks the image in tiles of whole pixels; each tile's random points
 come from its own generator ``SeedSequence([seed, 2, first pixel])``, so the
 image depends only on the seed (and the chunk size, which sets where tiles
-start), never on the thread count or the order tiles finish in. Memory is
-bounded by the chunk size, whatever the sample count: a pixel whose samples
-exceed a chunk is traced in several batches.
+start), never on the thread count or the order tiles finish in. Tiles run on a pool of threads (the compiled kernels
+and Embree release the GIL); each writes only its own pixels. Memory is
+bounded by the chunk size times the thread count, whatever the sample count:
+a pixel whose samples exceed a chunk is traced in several batches.
 
 Per pixel, ``spp`` samples jitter the position inside the pixel (a box
 filter) and drive one hemisphere sample each; every pixel gets its own
@@ -14,21 +15,25 @@ point set of ``spp`` points (:func:`radiometry.samplers.point_sets`).
 
 from __future__ import annotations
 
+import os
 import sys
 import time
+from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from .estimators import ESTIMATORS, EXACT_STRATEGIES, HEMI_DIMS, HemisphereSum, Plan, plan, shade
 from .frames import normalize
+from .jit import kernel
 from .samplers import KINDS, point_sets
 from .shading import SHADING_MODES, Geometry
 
-__all__ = ["RenderResult", "render", "plans_for"]
+__all__ = ["RenderResult", "render", "plans_for", "run_tiles"]
 
-# Camera samples traced at once: bounds the temporaries (about 2 KB each) to ~0.25 GB.
-DEFAULT_CHUNK = 1 << 17
+# Camera samples traced at once per thread: bounds the temporaries (about 2 KB each) to
+# ~64 MB per thread, and makes tiles small enough to share out among threads.
+DEFAULT_CHUNK = 1 << 15
 # The random points of one pixel are drawn at once (a stratified or Sobol set
 # must be whole); beyond this many bytes a request is refused up front.
 MAX_POINT_BYTES = 1 << 30
@@ -106,6 +111,7 @@ def render(
     chunk: int = DEFAULT_CHUNK,
     progress: bool | None = None,
     rows: tuple[int, int] | None = None,
+    threads: int | None = None,
 ) -> RenderResult:
     """Render ``scene`` from its camera.
 
@@ -124,6 +130,9 @@ def render(
     rows : (start, stop), optional
         Render only these image rows (the rest stay 0), for resumable or
         split renders.
+    threads : int, optional
+        Tiles rendered at once (default: the CPU count). The image does not
+        depend on it, bit for bit.
 
     Returns
     -------
@@ -137,6 +146,7 @@ def render(
     seed = settings.seed if seed is None else int(seed)
     if spp < 1:
         raise ValueError(f"spp must be a positive integer, got {spp}")
+    threads = _thread_count(threads)
     _check_choice("shading", shading, SHADING_MODES)
     _check_choice("estimator", estimator, ESTIMATORS)
     _check_choice("sampler", sampler, KINDS)
@@ -157,13 +167,13 @@ def render(
     vertex_colour = face_colour = None
     if geom is not None and shading == "gouraud":
         vertex_colour = _shade_at(scene, geom.vertex_surface(np.arange(len(geom.vertices)), eye),
-                                  spp, sampler, seed, 0, chunk, plans, caster)
+                                  spp, sampler, seed, 0, chunk, plans, caster, threads)
     elif geom is not None and shading == "flat":
         # Zero-area faces have no normal to shade with, and no ray can hit them.
         shaded = np.flatnonzero(np.any(geom.face_normals != 0.0, axis=1))
         face_colour = np.zeros((len(geom.faces), 3))
         face_colour[shaded] = _shade_at(scene, geom.face_surface(shaded, eye),
-                                        spp, sampler, seed, 1, chunk, plans, caster)
+                                        spp, sampler, seed, 1, chunk, plans, caster, threads)
 
     row_lo, row_hi = (0, height) if rows is None else rows
     if spp * dims * 8 > MAX_POINT_BYTES:
@@ -174,9 +184,9 @@ def render(
     # Whole pixels per tile; a tile's samples are traced in batches of at most `chunk`.
     pix_per_tile = max(1, chunk // spp)
     first, last = row_lo * width, row_hi * width
-    bar = _progress(last - first, "render", progress)
     flat = image.reshape(-1, 3)
-    for p0 in range(first, last, pix_per_tile):
+
+    def tile(p0):
         p1 = min(p0 + pix_per_tile, last)
         n_pix = p1 - p0
         rng = np.random.default_rng(np.random.SeedSequence([seed, 2, p0]))
@@ -184,22 +194,93 @@ def render(
         total = np.zeros((n_pix, 3))
         for s0 in range(0, n_pix * spp, chunk):
             u = u_all[s0:s0 + chunk]
-            owner = np.arange(s0, s0 + len(u)) // spp  # pixel of each sample, within the tile
-            py, px = np.divmod(p0 + owner, width)
-            pixel = np.stack([px + u[:, 0], py + u[:, 1]], axis=1)
+            pixel = _jittered_pixels(u, p0, s0, spp, width)
             radiance = _trace(scene, cam, pixel, u, geom, caster, hemi, shading, plans, eye,
                               vertex_colour, face_colour)
-            for c in range(3):
-                total[:, c] += np.bincount(owner, weights=radiance[:, c], minlength=n_pix)
+            _add_by_pixel(total, radiance, s0, spp)
         flat[p0:p1] = total / spp
-        bar.update(n_pix)
-    bar.close()
+        return n_pix
+
+    with _progress(last - first, "render", progress) as bar:
+        run_tiles(tile, range(first, last, pix_per_tile), threads, bar.update)
     names = [m.name for m in scene.materials]
     return RenderResult(
         image=image, spp=spp, seconds=time.perf_counter() - t0,
         plans={names[k]: {"strategy": p.strategy, "reason": p.reason} for k, p in plans.items()},
         shading=shading, estimator=estimator, sampler=sampler, samples=(row_hi - row_lo) * width * spp,
     )
+
+
+@kernel
+def _jittered_pixels(u, p0, s0, spp, width):
+    """Continuous pixel positions (N, 2) of a tile's samples ``s0 ...``: the box filter.
+
+    Sample ``j`` of the tile belongs to pixel ``p0 + j // spp`` (row-major,
+    ``width`` pixels per row) and lands at ``u[:, 0:2]`` inside it.
+    """
+    pixel = np.empty((u.shape[0], 2))
+    for i in range(u.shape[0]):
+        py, px = divmod(p0 + (s0 + i) // spp, width)
+        pixel[i, 0] = px + u[i, 0]
+        pixel[i, 1] = py + u[i, 1]
+    return pixel
+
+
+@kernel
+def _add_by_pixel(total, radiance, s0, spp):
+    """Sum the samples' radiance (N, 3) into their pixels' rows of ``total``, in sample order."""
+    for i in range(radiance.shape[0]):
+        row = (s0 + i) // spp
+        for k in range(3):
+            total[row, k] += radiance[i, k]
+
+
+def _thread_count(threads) -> int:
+    if threads is None:
+        return os.cpu_count() or 1
+    if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or threads < 1:
+        raise ValueError(f"threads must be a positive integer, got {threads!r}")
+    return int(threads)
+
+
+def run_tiles(work, starts, threads: int, done=None) -> None:
+    """Call ``work(start)`` for every start, on ``threads`` threads.
+
+    At most two tiles per thread are queued at a time, so memory stays bounded
+    and an interrupt (Ctrl-C) or a worker's exception stops the render after
+    the tiles in flight instead of after all of them.
+
+    Parameters
+    ----------
+    work : callable
+        ``work(start) -> result``; tiles must write disjoint outputs.
+    starts : iterable
+    threads : int
+    done : callable, optional
+        Called in the calling thread with each result, in completion order
+        (progress bars).
+    """
+    done = done or (lambda result: None)
+    if threads == 1:
+        for start in starts:
+            done(work(start))
+        return
+    pool = ThreadPoolExecutor(max_workers=threads, thread_name_prefix="tiles")
+    pending = set()
+    try:
+        for start in starts:
+            if len(pending) >= 2 * threads:
+                finished, pending = wait(pending, return_when=FIRST_COMPLETED)
+                for f in finished:
+                    done(f.result())
+            pending.add(pool.submit(work, start))
+        for f in pending:
+            done(f.result())
+        pending = set()
+    finally:
+        for f in pending:
+            f.cancel()
+        pool.shutdown(wait=True)
 
 
 def _trace(scene, cam, pixel, u, geom, caster, hemi, shading, plans, eye, vertex_colour, face_colour):
@@ -235,18 +316,21 @@ def _take_hits(hits, idx):
     return Hits(t=hits.t[idx], prim=hits.prim[idx], geom=hits.geom[idx], u=hits.u[idx], v=hits.v[idx], ng=hits.ng[idx])
 
 
-def _shade_at(scene, surf, spp, sampler, seed, stream, chunk, plans, caster) -> np.ndarray:
+def _shade_at(scene, surf, spp, sampler, seed, stream, chunk, plans, caster, threads) -> np.ndarray:
     """Mean radiance over ``spp`` samples at fixed shading points (vertices, centroids), (N, 3)."""
     n = len(surf)
     out = np.zeros((n, 3))
     if all(p.strategy in EXACT_STRATEGIES for p in plans.values()):
         spp = 1  # nothing random to average: the discrete sum and closed forms are exact
     per = max(1, chunk // spp)
-    for start in range(0, n, per):
+
+    def block(start):
         stop = min(start + per, n)
         rng = np.random.default_rng(np.random.SeedSequence([seed, stream, start]))
         u = point_sets(sampler, stop - start, spp, HEMI_DIMS, rng)
         sub = surf.subset(np.repeat(np.arange(start, stop), spp))
         out[start:stop] = shade(scene, sub, u.reshape(-1, HEMI_DIMS), plans=plans, caster=caster).reshape(
             stop - start, spp, 3).mean(axis=1)
+
+    run_tiles(block, range(0, n, per), threads)
     return out

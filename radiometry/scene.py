@@ -56,6 +56,7 @@ import trimesh
 from . import lights as _lights
 from .brdfs import BRDF, MODELS, make_brdf
 from .frames import dot, normalize
+from .jit import kernel
 from .lights import AmbientLight, DirectionalLight, Heuristic, InverseSquare, Light, PointLight
 from .samplers import KINDS as SAMPLERS
 from .validation import as_color, as_directions, as_vectors, check_range, describe
@@ -475,11 +476,11 @@ class Camera:
         """
         xy = as_vectors("pixel_xy", pixel_xy, dim=2)
         half_w, half_h = self._half_extents
-        sx = (2.0 * xy[..., 0] / self.width - 1.0) * half_w
-        sy = (1.0 - 2.0 * xy[..., 1] / self.height) * half_h
-        d = self._forward + sx[..., None] * self._right + sy[..., None] * self._vertical
+        d = _camera_directions(np.ascontiguousarray(xy.reshape(-1, 2)), float(self.width), float(self.height),
+                               float(half_w), float(half_h), self._forward, self._right, self._vertical)
+        d = d.reshape(xy.shape[:-1] + (3,))
         origins = np.broadcast_to(self.position, d.shape).copy()
-        return origins, normalize(d)
+        return origins, d
 
     def project(self, points) -> np.ndarray:
         """Continuous pixel coordinates of world points: the inverse of :meth:`generate_rays`.
@@ -1524,3 +1525,26 @@ def load_scene(path) -> Scene:
     except RecursionError:  # arrays or inline tables nested thousands deep
         raise SceneError(f"{label}: invalid TOML: arrays or inline tables nested too deeply") from None
     return _parse(doc, KeyPath(label, path.parent), path.absolute())
+
+
+@kernel
+def _camera_directions(xy, width, height, half_w, half_h, forward, right, vertical):
+    """Unit pinhole-camera ray directions through pixel positions ``xy`` (N, 2) -> (N, 3).
+
+    The image plane sits at distance 1 along ``forward`` and spans
+    ``[-half_w, half_w] x [-half_h, half_h]``; pixel y grows downward.
+    """
+    n = xy.shape[0]
+    d = np.empty((n, 3))
+    for i in range(n):
+        sx = (2.0 * xy[i, 0] / width - 1.0) * half_w
+        sy = (1.0 - 2.0 * xy[i, 1] / height) * half_h
+        length2 = 0.0
+        for k in range(3):
+            d[i, k] = forward[k] + sx * right[k] + sy * vertical[k]
+            length2 += d[i, k] * d[i, k]
+        length = np.sqrt(length2)
+        if length > 0.0:
+            for k in range(3):
+                d[i, k] = d[i, k] / length
+    return d

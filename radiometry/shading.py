@@ -26,6 +26,7 @@ import numpy as np
 
 from .estimators import Surface, make_surface
 from .frames import normalize
+from .jit import kernel
 
 __all__ = ["SHADING_MODES", "Geometry"]
 
@@ -120,17 +121,20 @@ class Geometry:
             Unit directions toward the camera.
         """
         face = self.global_faces(hits)
-        ns = normalize(self.interpolate(self.normals, face, hits.u, hits.v))
+        ns, tangent = _phong_normals(self.faces, self.normals, self.tangents, face,
+                                     np.ascontiguousarray(hits.u, dtype=np.float64),
+                                     np.ascontiguousarray(hits.v, dtype=np.float64),
+                                     np.ascontiguousarray(hits.ng, dtype=np.float64))
         if mode == "exact":
             obj = self.face_object[face]
             for k, sph in enumerate(self.spheres):
                 if sph is not None:
-                    sel = obj == k
-                    ns[sel] = sph[1] * normalize(points[sel] - sph[0])
-        # Interpolated normals can cancel on a crease; the face normal is the honest fallback.
-        bad = ~np.any(ns != 0.0, axis=1)
-        ns[bad] = hits.ng[bad]
-        tangent = self.interpolate(self.tangents, face, hits.u, hits.v)
+                    sel = np.flatnonzero(obj == k)
+                    n = sph[1] * normalize(points[sel] - sph[0])
+                    # A point at the centre has no radial direction: keep the face normal.
+                    zero = ~np.any(n != 0.0, axis=1)
+                    n[zero] = hits.ng[sel[zero]]
+                    ns[sel] = n
         return make_surface(points, hits.ng, ns, tangent, wo, self.material[self.face_object[face]])
 
     def face_surface(self, faces: np.ndarray, eye: np.ndarray) -> Surface:
@@ -159,3 +163,45 @@ class Geometry:
         out = np.zeros(len(self.vertices), dtype=np.int64)
         out[self.faces.ravel()] = np.repeat(self.face_object, 3)
         return out
+
+
+@kernel
+def _phong_normals(faces, normals, tangents, face, u, v, ng):
+    """Interpolated unit vertex normals and interpolated tangents at hits.
+
+    Barycentric weights ``(1 - u - v, u, v)`` (Embree's convention). Where the
+    interpolated normals cancel (a crease), the face normal ``ng`` is the
+    honest fallback.
+
+    Parameters
+    ----------
+    faces : (F, 3) int64
+    normals, tangents : (V, 3) float64
+    face : (N,) int64
+        Global face of each hit.
+    u, v : (N,) float64
+    ng : (N, 3) float64
+        Unit geometric normals.
+
+    Returns
+    -------
+    ns, tangent : (N, 3) float64
+    """
+    n = face.shape[0]
+    ns = np.empty((n, 3))
+    tangent = np.empty((n, 3))
+    for i in range(n):
+        f = face[i]
+        a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
+        w0 = 1.0 - u[i] - v[i]
+        for k in range(3):
+            ns[i, k] = w0 * normals[a, k] + u[i] * normals[b, k] + v[i] * normals[c, k]
+            tangent[i, k] = w0 * tangents[a, k] + u[i] * tangents[b, k] + v[i] * tangents[c, k]
+        length = np.sqrt(ns[i, 0] * ns[i, 0] + ns[i, 1] * ns[i, 1] + ns[i, 2] * ns[i, 2])
+        if length > 0.0:
+            for k in range(3):
+                ns[i, k] = ns[i, k] / length
+        else:
+            for k in range(3):
+                ns[i, k] = ng[i, k]
+    return ns, tangent

@@ -1,11 +1,11 @@
 """Determinism: same seed and inputs, same bits.
 
 * A render twice with one seed is bit-identical, for every point set and
-  shading mode; so is a render whose ray casts run on 1 thread and on 2
-  (with 512-ray chunks, so the 2-thread caster really splits every batch).
-  ``render`` has no ``threads`` argument: the scene's caster is replaced by
-  one built with ``RayCaster(..., threads=n)`` (a ``threads=`` option for
-  render and ``Scene.caster`` is proposed in the report).
+  shading mode; so is a render whose tiles run on 1 thread and on 3
+  (``render(threads=...)``, with a chunk small enough for many tiles) and
+  whose ray casts run on 1 thread and on 2 (the scene's caster replaced by
+  ``RayCaster(..., threads=n)`` with 512-ray chunks, so the 2-thread caster
+  really splits every batch).
 * A different seed gives a different image (the seed is used).
 * A fast experiment run twice, once in-process and once in a subprocess with
   another PYTHONHASHSEED (set and dict order, hashing), writes byte-identical
@@ -97,21 +97,27 @@ def scene_path(tmp_path_factory):
 def test_same_seed_same_bits_on_1_and_2_threads(scene_path, sampler):
     one = scene_with_threads(scene_path, 1)
     two = scene_with_threads(scene_path, 2)
-    a = render(one, sampler=sampler, seed=11, progress=False).image
-    b = render(one, sampler=sampler, seed=11, progress=False).image
-    c = render(two, sampler=sampler, seed=11, progress=False).image
+    a = render(one, sampler=sampler, seed=11, progress=False, threads=1, chunk=256).image
+    b = render(one, sampler=sampler, seed=11, progress=False, threads=1, chunk=256).image
+    c = render(two, sampler=sampler, seed=11, progress=False, threads=3, chunk=256).image
     assert np.all(np.isfinite(a)) and a.max() > 0
     assert a.tobytes() == b.tobytes(), "two renders with one seed differ"
-    assert a.tobytes() == c.tobytes(), "1 and 2 ray-casting threads give different images"
-    d = render(one, sampler=sampler, seed=12, progress=False).image
+    assert a.tobytes() == c.tobytes(), "1 and 3 tile threads (1 and 2 ray threads) give different images"
+    d = render(one, sampler=sampler, seed=12, progress=False, threads=1, chunk=256).image
     assert not np.array_equal(a, d), "the seed changes nothing"
 
 
 @pytest.mark.parametrize("shading", ["flat", "gouraud", "exact"])
 def test_every_shading_mode_is_deterministic_across_threads(scene_path, shading):
-    a = render(scene_with_threads(scene_path, 1), shading=shading, spp=4, progress=False).image
-    b = render(scene_with_threads(scene_path, 2), shading=shading, spp=4, progress=False).image
+    a = render(scene_with_threads(scene_path, 1), shading=shading, spp=4, progress=False, threads=1, chunk=64).image
+    b = render(scene_with_threads(scene_path, 2), shading=shading, spp=4, progress=False, threads=2, chunk=64).image
     assert a.tobytes() == b.tobytes()
+
+
+@pytest.mark.parametrize("threads", [0, -1, 1.5, True, "2"])
+def test_bad_thread_counts_are_refused(scene_path, threads):
+    with pytest.raises(ValueError, match="threads must be a positive integer"):
+        render(load_scene(scene_path), spp=1, progress=False, threads=threads)
 
 
 def test_render_rows_compose_the_full_image(scene_path):

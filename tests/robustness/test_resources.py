@@ -14,6 +14,10 @@ samples beyond the chunk grew memory with spp (4096 px at spp 1e6 would
 have wanted terabytes); render.py now tiles whole pixels and traces a
 pixel's samples in batches, and refuses up front an spp whose per-pixel
 point set alone would exceed 1 GiB. These tests keep it that way.
+
+Tiles run on a pool of threads, each with its own chunk of temporaries, so
+the bound is the chunk times the thread count: the spp tests use one thread,
+and one test checks that two threads cost at most about twice the memory.
 """
 
 from __future__ import annotations
@@ -82,10 +86,10 @@ def scene(tmp_path_factory):
     return s
 
 
-def peak_mib(scene, **kwargs) -> float:
+def peak_mib(scene, threads: int = 1, **kwargs) -> float:
     tracemalloc.start()
     try:
-        result = render(scene, progress=False, **kwargs)
+        result = render(scene, progress=False, threads=threads, **kwargs)
         _, peak = tracemalloc.get_traced_memory()
     finally:
         tracemalloc.stop()
@@ -105,6 +109,13 @@ def test_memory_does_not_grow_with_spp_beyond_the_chunk(scene):
     low = peak_mib(scene, spp=16, chunk=2048)
     high = peak_mib(scene, spp=512, chunk=2048)
     assert high < 1.5 * low, (low, high)
+
+
+def test_memory_grows_at_most_with_the_thread_count(scene):
+    # 32 px x 64 spp: one row a tile, 4 tiles; 2 threads hold 2 tiles' temporaries at once.
+    one = peak_mib(scene, threads=1, spp=64, chunk=2048)
+    two = peak_mib(scene, threads=2, spp=64, chunk=2048)
+    assert two < 2.5 * one, (one, two)
 
 
 def test_smaller_chunk_means_less_memory(scene):
