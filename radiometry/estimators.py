@@ -20,6 +20,7 @@ Pharr, Jakob, Humphreys (2023), PBRT 4th ed., 13.4 (direct lighting).
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -218,7 +219,23 @@ def needs_shadow_rays(scene, *, on_surface: bool = True) -> bool:
     below it are already excluded by the geometric-normal test. Points off
     the surfaces (``on_surface=False``, the probe's) can be shadowed by any
     object.
+
+    Decided once per scene object (scenes are frozen; ``dataclasses.replace``
+    makes a new one), since :func:`shade` asks for every batch.
     """
+    try:
+        memo = _SHADOW_MEMO.setdefault(scene, {})
+    except TypeError:  # an object that cannot be weakly referenced: no memo
+        memo = {}
+    if on_surface not in memo:
+        memo[on_surface] = _needs_shadow_rays(scene, on_surface)
+    return memo[on_surface]
+
+
+_SHADOW_MEMO: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+
+
+def _needs_shadow_rays(scene, on_surface: bool) -> bool:
     if not scene.render.shadows or not scene.objects:
         return False
     if len(scene.objects) > 1 or not on_surface:
@@ -407,9 +424,8 @@ def _discrete_term(scene, brdf, surf, wo_l, shadows, caster) -> np.ndarray:
     for light in scene.discrete_lights:
         inc = light.incident(surf.p)
         e = _rgb(inc.irradiance, n)
-        reach = (dot(inc.wi, surf.ng) > 0.0) & np.any(e > 0.0, axis=1)
         f, cos_i = _eval_world(brdf, surf, wo_l, inc.wi)
-        reach &= cos_i > 0.0
+        reach = _lit(inc.wi, surf.ng, e, cos_i)
         if shadows and reach.any():
             idx = np.flatnonzero(reach)
             if np.all(np.isinf(inc.distance[idx])):
@@ -418,7 +434,27 @@ def _discrete_term(scene, brdf, surf, wo_l, shadows, caster) -> np.ndarray:
                 target = np.repeat(np.asarray(light.position, dtype=np.float64)[None], len(idx), axis=0)
                 vis = caster._visible(surf.p[idx], surf.ng[idx], target)
             reach[idx] = vis
-        out += np.where(reach[:, None], f * e * np.maximum(cos_i, 0.0)[:, None], 0.0)
+        _accumulate(out, f, e, cos_i, cos_i, cos_i, reach, np.zeros(n, bool))
+    return out
+
+
+@kernel
+def _lit(wi, ng, irradiance, cos_i):
+    """Where a delta light can reach a point: above both tangent planes, with irradiance, (N,) bool.
+
+    Parameters
+    ----------
+    wi, ng : (N, 3) float64
+        Unit directions toward the light and geometric normals (world).
+    irradiance : (N, 3) float64
+    cos_i : (N,) float64
+        Cosine to the shading normal.
+    """
+    n = wi.shape[0]
+    out = np.empty(n, dtype=np.bool_)
+    for i in range(n):
+        above = wi[i, 0] * ng[i, 0] + wi[i, 1] * ng[i, 1] + wi[i, 2] * ng[i, 2] > 0.0 and cos_i[i] > 0.0
+        out[i] = above and (irradiance[i, 0] > 0.0 or irradiance[i, 1] > 0.0 or irradiance[i, 2] > 0.0)
     return out
 
 

@@ -66,9 +66,6 @@ __all__ = [
 # point is treated as lying on the light (about 1.5e-154 world units).
 _ON_LIGHT = float(np.sqrt(np.finfo(np.float64).tiny))
 
-# The arbitrary unit direction reported for points on a point light.
-_ARBITRARY_WI = np.array([0.0, 0.0, 1.0])
-
 
 class Incident(NamedTuple):
     """Light arriving at a batch of points from one delta light.
@@ -283,13 +280,31 @@ class PointLight(DeltaLight):
             ``irradiance`` ``I f_att(d)`` of shape (...) or (..., 3).
         """
         p = as_vectors("points", points)
-        to_light = self.position - p
-        d = np.sqrt(np.einsum("...i,...i->...", to_light, to_light))
+        wi, d = _toward(self.position, np.ascontiguousarray(p.reshape(-1, 3)))
+        wi, d = wi.reshape(p.shape), d.reshape(p.shape[:-1])
         on_light = d <= _ON_LIGHT
-        safe_d = np.where(on_light, 1.0, d)
-        wi = np.where(on_light[..., None], _ARBITRARY_WI, to_light / safe_d[..., None])
-        factor = np.where(on_light, 0.0, self.attenuation(safe_d))
+        factor = np.where(on_light, 0.0, self.attenuation(np.where(on_light, 1.0, d)))
         return Incident(wi, d, _scale(factor, self.intensity))
+
+
+@kernel
+def _toward(position, p):
+    """Unit directions (N, 3) from points ``p`` (N, 3) to ``position`` and the distances (N,).
+
+    Within ``_ON_LIGHT`` of the light the direction is the arbitrary +z.
+    """
+    n = p.shape[0]
+    wi = np.empty((n, 3))
+    d = np.empty(n)
+    for i in range(n):
+        x, y, z = position[0] - p[i, 0], position[1] - p[i, 1], position[2] - p[i, 2]
+        # Summed in numpy einsum's order, as radiometry.frames.dot.
+        d[i] = math.sqrt((x * x + z * z) + y * y)
+        if d[i] <= _ON_LIGHT:
+            wi[i, 0], wi[i, 1], wi[i, 2] = 0.0, 0.0, 1.0
+        else:
+            wi[i, 0], wi[i, 1], wi[i, 2] = x / d[i], y / d[i], z / d[i]
+    return wi, d
 
 
 @dataclass(frozen=True, eq=False)
