@@ -102,15 +102,35 @@ def make_surface(p, ng, ns, tangent, wo, material, *, two_sided: bool = True) ->
 
     Parameters
     ----------
-    p, ng, ns, wo : (N, 3) float
-        Positions, geometric normals, shading normals, view directions.
-    tangent : (N, 3) float
+    p : (N, 3) float
+        Positions.
+    ng, ns, wo : (N, 3) or (3,) float
+        Geometric normals, shading normals, view directions (one vector
+        serves every point).
+    tangent : (N, 3) or (3,) float
         Tangent hints (zero where unknown: an arbitrary frame is used).
     material : (N,) int
+
+    Raises
+    ------
+    ValueError
+        On any other shape.
     """
-    ng, ns = _orient_normals(np.ascontiguousarray(ng, dtype=np.float64), np.ascontiguousarray(ns, dtype=np.float64),
-                             np.ascontiguousarray(wo, dtype=np.float64), two_sided)
+    p = np.asarray(p, dtype=np.float64)
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise ValueError(f"p must have shape (N, 3), got shape {p.shape}")
+    ng, ns, tangent, wo = (_rows3(name, a, len(p)) for name, a in
+                           (("ng", ng), ("ns", ns), ("tangent", tangent), ("wo", wo)))
+    ng, ns = _orient_normals(ng, ns, wo, two_sided)
     return Surface(p, ng, Frame.from_normal_tangent(ns, tangent), wo, np.asarray(material, dtype=np.int64))
+
+
+def _rows3(name: str, a, n: int) -> np.ndarray:
+    """``a`` as a C-contiguous (n, 3) float64 array: a single vector (3,) is repeated."""
+    a = np.asarray(a, dtype=np.float64)
+    if a.shape not in ((n, 3), (3,)):
+        raise ValueError(f"{name} must have shape ({n}, 3) or (3,), got shape {a.shape}")
+    return np.ascontiguousarray(np.broadcast_to(a, (n, 3)))
 
 
 @kernel
@@ -326,36 +346,42 @@ def plan(scene, brdf: BRDF, estimator: str, hemi: HemisphereSum, *, on_surface: 
 
 
 @kernel
-def _accumulate(out, value, radiance, scale, pdf, other_pdf, ok, mis):
-    """``out += value * radiance * scale * w`` where ``ok``, one pass; (N, 3) in place.
-
-    ``w`` is Veach's power heuristic (β = 2) of this strategy's ``pdf``
-    against the other strategy's ``other_pdf`` where ``mis`` is true, and 1
-    elsewhere (a single strategy, or a delta sample the other strategy
-    cannot produce).
+def _accumulate(out, value, radiance, scale, ok):
+    """``out += value * radiance * scale`` where ``ok``, in one pass; (N, 3) in place.
 
     Parameters
     ----------
     out : (N, 3) float64
     value, radiance : (N, 3) float64
-        BRDF factor (f, or the sampler's weight f cos / pdf) and incident radiance.
-    scale, pdf, other_pdf : (N,) float64
-    ok, mis : (N,) bool
+        BRDF factor (f, or the sampler's weight f cos / pdf) and incident
+        radiance (or irradiance, for a delta light).
+    scale : (N,) float64
+        The rest of the estimator's factor: cos / pdf, an MIS weight.
+    ok : (N,) bool
+        Where the sample counts (valid and unoccluded).
+    """
+    for i in range(out.shape[0]):
+        if ok[i]:
+            for k in range(3):
+                out[i, k] += value[i, k] * radiance[i, k] * scale[i]
+
+
+@kernel
+def _power_heuristic(pdf, other_pdf):
+    """Veach's power heuristic (β = 2) of a strategy's ``pdf`` against the other's, (N,).
+
+    0 where both densities vanish.
 
     References
     ----------
-    Veach (1997), eq. 9.13 (power heuristic).
+    Veach (1997), eq. 9.13.
     """
-    for i in range(out.shape[0]):
-        if not ok[i]:
-            continue
-        w = scale[i]
-        if mis[i]:
-            a2 = pdf[i] * pdf[i]
-            total = a2 + other_pdf[i] * other_pdf[i]
-            w = w * (a2 / total) if total > 0.0 else 0.0
-        for k in range(3):
-            out[i, k] += value[i, k] * radiance[i, k] * w
+    w = np.empty(pdf.shape[0])
+    for i in range(pdf.shape[0]):
+        a2 = pdf[i] * pdf[i]
+        total = a2 + other_pdf[i] * other_pdf[i]
+        w[i] = a2 / total if total > 0.0 else 0.0
+    return w
 
 
 def _eval_world(brdf: BRDF, surf: Surface, wo_l: np.ndarray, wi_w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -389,7 +415,7 @@ def _hemisphere_term(scene, brdf, surf, wo_l, strategy, u, hemi, shadows, caster
         wi_w = surf.frame.to_world(wi_l)
         ok = visible(wi_w, (pdf > 0) & (wi_l[:, 2] > 0))
         scale = wi_l[:, 2] / np.where(pdf > 0, pdf, 1.0)
-        _accumulate(out, _rgb(brdf.eval(wo_l, wi_l), n), hemi.eval(wi_w), scale, pdf, pdf, ok, np.zeros(n, bool))
+        _accumulate(out, _rgb(brdf.eval(wo_l, wi_l), n), hemi.eval(wi_w), scale, ok)
         return out
 
     if strategy in ("brdf", "mis"):
@@ -399,19 +425,20 @@ def _hemisphere_term(scene, brdf, surf, wo_l, strategy, u, hemi, shadows, caster
         # The lights are looked up at every row (cheaper than gathering the
         # visible ones); an invalid sample's direction need not be a unit vector.
         wi_w = np.where((s.pdf > 0)[:, None], wi_w, surf.ng)
-        li, other = hemi.eval_pdf(wi_w)
-        mis = ~s.delta if strategy == "mis" else np.zeros(n, bool)
-        _accumulate(out, _rgb(s.weight, n), li, np.ones(n), s.pdf, other, ok, mis)
+        li, light_pdf = hemi.eval_pdf(wi_w)
+        # A delta sample is one light sampling cannot produce: it keeps its full weight.
+        scale = np.where(s.delta, 1.0, _power_heuristic(s.pdf, light_pdf)) if strategy == "mis" else np.ones(n)
+        _accumulate(out, _rgb(s.weight, n), li, scale, ok)
 
     if strategy in ("light", "mis"):
         wi_w, li, pdf = hemi.sample(surf.p, u[:, _LIGHT_U])
         wi_l = surf.frame.to_local(wi_w)  # once: the MIS weight below needs it too
         cos_i = wi_l[:, 2]
         ok = visible(wi_w, (pdf > 0) & (cos_i > 0))
-        other = brdf.pdf(wo_l, wi_l) if strategy == "mis" else pdf
         scale = cos_i / np.where(pdf > 0, pdf, 1.0)
-        _accumulate(out, _rgb(brdf.eval(wo_l, wi_l), n), li, scale, pdf, other,
-                    ok, np.full(n, strategy == "mis"))
+        if strategy == "mis":
+            scale = scale * _power_heuristic(pdf, brdf.pdf(wo_l, wi_l))
+        _accumulate(out, _rgb(brdf.eval(wo_l, wi_l), n), li, scale, ok)
     return out
 
 
@@ -434,7 +461,7 @@ def _discrete_term(scene, brdf, surf, wo_l, shadows, caster) -> np.ndarray:
                 target = np.repeat(np.asarray(light.position, dtype=np.float64)[None], len(idx), axis=0)
                 vis = caster._visible(surf.p[idx], surf.ng[idx], target)
             reach[idx] = vis
-        _accumulate(out, f, e, cos_i, cos_i, cos_i, reach, np.zeros(n, bool))
+        _accumulate(out, f, e, cos_i, reach)
     return out
 
 

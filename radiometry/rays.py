@@ -43,6 +43,7 @@ from __future__ import annotations
 
 import math
 import os
+import threading
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
@@ -153,6 +154,7 @@ class RayCaster:
         self._threads = _positive_int("threads", (os.cpu_count() or 1) if threads is None else threads)
         self._chunk = _positive_int("chunk", chunk)
         self._pool = None
+        self._pool_lock = threading.Lock()
 
         parts = [_mesh_arrays(i, mesh) for i, mesh in enumerate(meshes)]
         kept = [_nondegenerate(vertices, faces) for vertices, faces in parts]
@@ -509,7 +511,7 @@ class RayCaster:
         bad = ~(t >= 0)  # catches NaN too
         if bad.any():
             raise ValueError(f"tmax must be in [0, inf], got {t[bad][0]} in {describe(t)}")
-        return o, d, np.ascontiguousarray(t[:1] if scalar else t)
+        return o, d, np.array(t[:1]) if scalar else np.ascontiguousarray(t)
 
     def _unit_rays(self, o, d, tmax):
         """World rays -> float32 unit-scene origins, unit directions and limits.
@@ -606,8 +608,9 @@ class RayCaster:
             for s in slices:
                 work(s)
             return
-        if self._pool is None:
-            self._pool = ThreadPoolExecutor(max_workers=self._threads, thread_name_prefix="rays")
+        with self._pool_lock:  # render tiles share one caster from several threads
+            if self._pool is None:
+                self._pool = ThreadPoolExecutor(max_workers=self._threads, thread_name_prefix="rays")
         # list() re-raises the first worker exception here.
         list(self._pool.map(work, slices))
 

@@ -6,7 +6,8 @@ image depends only on the seed (and the chunk size, which sets where tiles
 start), never on the thread count or the order tiles finish in. Tiles run on a pool of threads (the compiled kernels
 and Embree release the GIL); each writes only its own pixels. Memory is
 bounded by the chunk size times the thread count, whatever the sample count:
-a pixel whose samples exceed a chunk is traced in several batches.
+a pixel whose samples exceed a chunk is traced in several batches (each
+thread then also holds that pixel's point set, at most ``MAX_POINT_BYTES``).
 
 Per pixel, ``spp`` samples jitter the position inside the pixel (a box
 filter) and drive one hemisphere sample each; every pixel gets its own

@@ -31,9 +31,12 @@ import enum
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
+import math
+
 import numpy as np
 
-from ..validation import as_array, check_range, describe
+from ..jit import kernel
+from ..validation import as_array, as_rows, check_range, describe
 from ..warps import split_unit
 
 __all__ = [
@@ -164,6 +167,40 @@ def make_sample(wi, value, pdf, cos_i, delta=None) -> Sample:
     if delta is None:
         delta = np.zeros(pdf.shape, dtype=bool)
     return Sample(wi=wi, value=value, pdf=pdf, weight=weight, delta=delta)
+
+
+@kernel(inline="always")
+def finish_sample(value, weight, pdf, r, p, cos_i):
+    """Row ``r`` of a sample's ``pdf`` and ``weight`` from its density ``p`` and cos θi.
+
+    The per-row form of :func:`make_sample` for sampling kernels: weight = value cos θi / pdf,
+    and an invalid sample (pdf not positive and finite, or cos θi <= 0) has
+    value = pdf = weight = 0. ``value`` and ``weight`` are (M, channels).
+    """
+    # Branch-free: with the loops inside branches, numba's inlining made this 5x slower.
+    ok = p > 0 and cos_i > 0 and math.isfinite(p)
+    scale = cos_i / p if ok else 0.0
+    pdf[r] = p if ok else 0.0
+    for k in range(value.shape[1]):
+        v = value[r, k] if ok else 0.0
+        value[r, k] = v
+        weight[r, k] = v * scale
+
+
+def sample_rows(wo, u):
+    """``(lead, wo (M, 3), u (M, 3))``: the kernel operands of ``BRDF.sample(wo, u)``.
+
+    Raises
+    ------
+    ValueError
+        When ``u`` has fewer than 3 random numbers per sample (lobe, warp,
+        warp); further ones are ignored.
+    """
+    shape = np.shape(u)
+    if len(shape) == 0 or shape[-1] < 3:
+        raise ValueError(f"u must have shape (..., 3) (lobe choice, then a 2-D warp point), got shape {shape}")
+    lead, (wo, u) = as_rows(wo, np.asarray(u)[..., :3], dims=(3, 3))
+    return lead, wo, u
 
 
 def _expand(a: np.ndarray, like: np.ndarray) -> np.ndarray:

@@ -17,8 +17,7 @@ import numpy as np
 from ..jit import kernel
 from ..validation import as_rows
 from ..warps import square_to_cosine_hemisphere, square_to_cosine_hemisphere_pdf
-from .base import BRDF, Flags, Sample, colour_sum, param
-from .microfacet import _finish_sample
+from .base import BRDF, Flags, Sample, colour_sum, finish_sample, param, sample_rows
 
 _INV_PI = 1.0 / np.pi
 
@@ -53,7 +52,7 @@ def _sample_rows(wo, wi_s, pdf_s, kd, wi, value, pdf, weight):
     for r in range(pdf.shape[0]):
         wi[r, 0], wi[r, 1], wi[r, 2] = wi_s[r * si, 0], wi_s[r * si, 1], wi_s[r * si, 2]
         _put_value(value, r, wo[r * so, 2], wi[r, 2], kd)
-        _finish_sample(value, weight, pdf, r, pdf_s[r * sp], wi[r, 2])
+        finish_sample(value, weight, pdf, r, pdf_s[r * sp], wi[r, 2])
 
 
 @dataclass(frozen=True, eq=False)
@@ -88,7 +87,7 @@ class Lambert(BRDF):
         return np.where(wo[..., 2] > 0, square_to_cosine_hemisphere_pdf(wi), 0.0)
 
     def sample(self, wo, u) -> Sample:
-        lead, (wo, u) = as_rows(wo, u, dims=(3, np.shape(u)[-1]))
+        lead, wo, u = sample_rows(wo, u)
         wi_s = square_to_cosine_hemisphere(u[:, 1:3])
         kd = np.array(self.kd, dtype=np.float64, ndmin=1)
         m = math.prod(lead)

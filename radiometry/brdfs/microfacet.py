@@ -70,7 +70,7 @@ from numba.extending import get_cython_function_address
 from ..frames import _dot3, dot
 from ..jit import kernel
 from ..validation import as_rows
-from .base import BRDF, Flags, Sample, param
+from .base import BRDF, Flags, Sample, finish_sample, param, sample_rows
 
 __all__ = ["Microfacet", "GGX", "Beckmann"]
 
@@ -392,24 +392,6 @@ def _put_value(out, r, base, ox, oy, oz, ix, iy, iz, n2, f0, fresnel):
         out[r, k] = base * (1.0 - c5) * f0[k] + base * c5
 
 
-@kernel(inline="always")
-def _finish_sample(value, weight, pdf, r, p, cos_i):
-    """Row ``r`` of a sample's ``pdf`` and ``weight`` from its density ``p`` and cos θi.
-
-    As :func:`radiometry.brdfs.base.make_sample`: weight = value cos θi / pdf,
-    and an invalid sample (pdf not positive and finite, or cos θi <= 0) has
-    value = pdf = weight = 0. ``value`` and ``weight`` are (M, channels).
-    """
-    # Branch-free: with the loops inside branches, numba's inlining made this 5x slower.
-    ok = p > 0 and cos_i > 0 and math.isfinite(p)
-    scale = cos_i / p if ok else 0.0
-    pdf[r] = p if ok else 0.0
-    for k in range(value.shape[1]):
-        v = value[r, k] if ok else 0.0
-        value[r, k] = v
-        weight[r, k] = v * scale
-
-
 @kernel
 def _eval_rows(wo, wi, ax, ay, lax, lay, dist, separable, f0, fresnel, out):
     """f_r of rows ``wo``, ``wi`` ((M, 3) or one row (1, 3) reused) into ``out`` (M, len(f0)), 1/sr."""
@@ -463,7 +445,7 @@ def _sample_rows(wo, u, ax, ay, lax, lay, dist, separable, f0, fresnel, wi, valu
         wi[r, 0], wi[r, 1], wi[r, 2] = ix, iy, iz
         base, p, n2 = _terms(ox, oy, oz, ix, iy, iz, ax, ay, lax, lay, dist, separable, True, True)
         _put_value(value, r, base, ox, oy, oz, ix, iy, iz, n2, f0, fresnel)
-        _finish_sample(value, weight, pdf, r, p, iz)
+        finish_sample(value, weight, pdf, r, p, iz)
 
 
 @dataclass(frozen=True, eq=False)
@@ -642,7 +624,7 @@ class Microfacet(BRDF):
         return out.reshape(lead)
 
     def sample(self, wo, u) -> Sample:
-        lead, (wo, u) = as_rows(wo, u, dims=(3, np.shape(u)[-1]))
+        lead, wo, u = sample_rows(wo, u)
         f0, fresnel = self._fresnel_args()
         m = math.prod(lead)
         wi, value, pdf, weight = np.empty((m, 3)), np.empty((m, len(f0))), np.empty(m), np.empty((m, len(f0)))

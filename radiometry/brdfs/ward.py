@@ -50,15 +50,15 @@ from ..frames import _dot3
 from ..jit import kernel
 from ..validation import as_rows
 from ..warps import square_to_cosine_hemisphere
-from .base import BRDF, Flags, Sample, mean_colour, param
-from .microfacet import _finish_sample, _scaled_tan2
+from .base import BRDF, Flags, Sample, finish_sample, mean_colour, param, sample_rows
+from .microfacet import _scaled_tan2
 
 __all__ = ["Ward"]
 
 _INV_PI = 1.0 / np.pi
 _VARIANTS = ("ward", "duer", "gm")
 # The kernels' variant switch: index into _VARIANTS.
-_WARD, _DUER, _GM = range(3)
+_WARD, _DUER = 0, 1
 # Beyond exp(700) the lobe is a numerical delta at the horizon: 0, as the mirror does for 1/cos.
 _LOG_MAX = 700.0
 
@@ -91,7 +91,7 @@ def _terms(ox, oy, oz, ix, iy, iz, ax, ay, variant, log_scale, p, need_pdf):
             log_n = 0.5 * (math.log(oz) + math.log(iz))
         elif variant == _DUER:
             log_n = math.log(oz) + math.log(iz)
-        else:
+        else:  # gm
             log_n = 2.0 * math.log(k_dot_h) + 4.0 * math.log(hz)
         log_lobe = -e - (log_scale + log_n)
         log_pdf = -e - log_scale - math.log(k_dot_h) - 3.0 * math.log(hz)
@@ -158,7 +158,7 @@ def _sample_rows(wo, u, wi_d, kd, ks, ax, ay, variant, log_scale, p, wi, value, 
         diffuse, lobe, q = _terms(ox, oy, oz, ix, iy, iz, ax, ay, variant, log_scale, p, True)
         for k in range(kd.shape[0]):
             value[r, k] = diffuse * kd[k] + lobe * ks[k]
-        _finish_sample(value, weight, pdf, r, q, iz)
+        finish_sample(value, weight, pdf, r, q, iz)
 
 
 @dataclass(frozen=True, eq=False)
@@ -249,7 +249,7 @@ class Ward(BRDF):
         return out.reshape(lead)
 
     def sample(self, wo, u) -> Sample:
-        lead, (wo, u) = as_rows(wo, u, dims=(3, np.shape(u)[-1]))
+        lead, wo, u = sample_rows(wo, u)
         p = self._p_specular
         kd, ks, *rest = self._args()
         # The diffuse lobe's directions come from the warp module; never read when p = 1.
