@@ -180,11 +180,11 @@ class Preset:
     samplers: tuple = ("independent", "stratified", "sobol")
 
 
-QUICK = Preset("quick", width=128, rate_spp=16, rate_repeats=3, screen_width=64, screen_spp=(4, 16),
+QUICK = Preset("quick", width=128, rate_spp=16, rate_repeats=7, screen_width=64, screen_spp=(4, 16),
                ref_seconds=45.0, ref_batches=8, ref_max_spp=4096, check_seconds=12.0, curve_seconds=8.0,
                curve_max_spp=4096, envmap_upsample=4, memory_width=64, memory_spp=(128, 512, 8192),
                profile_spp=8)
-FULL = Preset("full", width=256, rate_spp=32, rate_repeats=5, screen_width=128, screen_spp=(8, 32),
+FULL = Preset("full", width=256, rate_spp=32, rate_repeats=9, screen_width=128, screen_spp=(8, 32),
               ref_seconds=600.0, ref_batches=8, ref_max_spp=1 << 13, check_seconds=240.0, curve_seconds=180.0,
               curve_max_spp=1 << 13, envmap_upsample=8, memory_width=128, memory_spp=(64, 256, 8192),
               profile_spp=16)

@@ -515,7 +515,8 @@ def shade(scene, surf: Surface, u: np.ndarray | None, *, plans: dict, materials=
         caster = scene.caster()
     hemi = HemisphereSum(scene.hemispherical_lights)
     out = np.zeros((len(surf), 3))
-    for m in np.unique(surf.material):
+    # The materials present, in index order (a count is one pass; np.unique sorts).
+    for m in np.flatnonzero(np.bincount(surf.material)) if len(surf) else ():
         idx = np.flatnonzero(surf.material == m)
         sub = surf if len(idx) == len(surf) else surf.subset(idx)
         mat = materials[int(m)]
