@@ -27,7 +27,7 @@ from functools import lru_cache
 import numpy as np
 
 from .brdfs import BRDF, Flags, Lambert
-from .frames import Frame, dot
+from .frames import Frame, _dot3, dot
 from .jit import kernel
 from .warps import (
     square_to_cosine_hemisphere,
@@ -155,12 +155,12 @@ def _orient_normals(ng, ns, wo, two_sided):
     ns_out = np.empty((n, 3))
     for i in range(n):
         side = 1.0
-        if two_sided and ng[i, 0] * wo[i, 0] + ng[i, 1] * wo[i, 1] + ng[i, 2] * wo[i, 2] < 0.0:
+        if two_sided and _dot3(ng[i, 0], ng[i, 1], ng[i, 2], wo[i, 0], wo[i, 1], wo[i, 2]) < 0.0:
             side = -1.0
         for k in range(3):
             ng_out[i, k] = ng[i, k] * side
             ns_out[i, k] = ns[i, k] * side
-        if not ns_out[i, 0] * ng_out[i, 0] + ns_out[i, 1] * ng_out[i, 1] + ns_out[i, 2] * ng_out[i, 2] > 0.0:
+        if not _dot3(ns_out[i, 0], ns_out[i, 1], ns_out[i, 2], ng_out[i, 0], ng_out[i, 1], ng_out[i, 2]) > 0.0:
             for k in range(3):
                 ns_out[i, k] = ng_out[i, k]
     return ng_out, ns_out
@@ -480,7 +480,7 @@ def _lit(wi, ng, irradiance, cos_i):
     n = wi.shape[0]
     out = np.empty(n, dtype=np.bool_)
     for i in range(n):
-        above = wi[i, 0] * ng[i, 0] + wi[i, 1] * ng[i, 1] + wi[i, 2] * ng[i, 2] > 0.0 and cos_i[i] > 0.0
+        above = _dot3(wi[i, 0], wi[i, 1], wi[i, 2], ng[i, 0], ng[i, 1], ng[i, 2]) > 0.0 and cos_i[i] > 0.0
         out[i] = above and (irradiance[i, 0] > 0.0 or irradiance[i, 1] > 0.0 or irradiance[i, 2] > 0.0)
     return out
 

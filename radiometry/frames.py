@@ -277,9 +277,13 @@ def _to_world_rows(v, s, t, n, out):
     st, sn = (1 if t.shape[0] > 1 else 0), (1 if n.shape[0] > 1 else 0)
     for i in range(out.shape[0]):
         iv, i_s, it, i_n = i * sv, i * ss, i * st, i * sn
-        x, y, z = v[iv, 0], v[iv, 1], v[iv, 2]
-        for k in range(3):
-            out[i, k] = x * s[i_s, k] + y * t[it, k] + z * n[i_n, k]
+        out[i, 0], out[i, 1], out[i, 2] = _world3(v[iv, 0], v[iv, 1], v[iv, 2], s[i_s], t[it], n[i_n])
+
+
+@kernel(inline="always")
+def _world3(x, y, z, s, t, n):
+    """World components of the local vector ``(x, y, z)`` in the frame ``s, t, n`` (each (3,))."""
+    return (x * s[0] + y * t[0] + z * n[0], x * s[1] + y * t[1] + z * n[1], x * s[2] + y * t[2] + z * n[2])
 
 
 def cos_theta(w: np.ndarray) -> np.ndarray:

@@ -37,7 +37,7 @@ from typing import ClassVar, NamedTuple
 import numpy as np
 
 from .distributions import Distribution2D, invert_2d
-from .frames import Frame
+from .frames import Frame, _dot3, _world3
 from .io import load_image
 from .jit import kernel
 from .validation import as_array, as_color, as_directions, as_vectors, check_range, describe
@@ -298,8 +298,7 @@ def _toward(position, p):
     d = np.empty(n)
     for i in range(n):
         x, y, z = position[0] - p[i, 0], position[1] - p[i, 1], position[2] - p[i, 2]
-        # Summed in numpy einsum's order, as radiometry.frames.dot.
-        d[i] = math.sqrt((x * x + z * z) + y * y)
+        d[i] = math.sqrt(_dot3(x, y, z, x, y, z))
         if d[i] <= _ON_LIGHT:
             wi[i, 0], wi[i, 1], wi[i, 2] = 0.0, 0.0, 1.0
         else:
@@ -557,9 +556,7 @@ def _two_sided_sample(u, warp, p_upper, basis, up, radiance, density):
             lx, ly, lz = sphere_point(u0, u[i, 1], False)
             if not upper:
                 lz = -lz
-            x = lx * basis[0, 0] + ly * basis[1, 0] + lz * basis[2, 0]
-            y = lx * basis[0, 1] + ly * basis[1, 1] + lz * basis[2, 1]
-            z = lx * basis[0, 2] + ly * basis[1, 2] + lz * basis[2, 2]
+            x, y, z = _world3(lx, ly, lz, basis[0], basis[1], basis[2])
         wi[i, 0], wi[i, 1], wi[i, 2] = x, y, z
         k = _half(up, x, y, z)
         for c in range(n_c):
@@ -601,11 +598,11 @@ def _texel_of(basis, rot, h, w, x, y, z):
     ValueError
         For a NaN direction, which has no texel.
     """
-    # Summed in the order of numpy's einsum (Frame.to_local), whose lanes start
-    # at +0.0: a pole gets φ = atan2(+0, +0) = 0, never atan2(±0, −0) = ±π.
-    lx = ((0.0 + x * basis[0, 0]) + z * basis[0, 2]) + (0.0 + y * basis[0, 1])
-    ly = ((0.0 + x * basis[1, 0]) + z * basis[1, 2]) + (0.0 + y * basis[1, 1])
-    lz = ((0.0 + x * basis[2, 0]) + z * basis[2, 2]) + (0.0 + y * basis[2, 1])
+    # As Frame.to_local, whose sums start at +0.0: a pole gets
+    # φ = atan2(+0, +0) = 0, never atan2(±0, −0) = ±π.
+    lx = _dot3(x, y, z, basis[0, 0], basis[0, 1], basis[0, 2])
+    ly = _dot3(x, y, z, basis[1, 0], basis[1, 1], basis[1, 2])
+    lz = _dot3(x, y, z, basis[2, 0], basis[2, 1], basis[2, 2])
     # atan2 stays accurate at both poles, where arccos(z) loses half of the digits.
     theta = math.atan2(math.sqrt(lx * lx + ly * ly), lz)
     phi = _mod_2pi(_mod_2pi(math.atan2(ly, lx)) - rot)
@@ -673,9 +670,7 @@ def _envmap_sample(u, basis, rot, marginal_cdf, cond_cdf, cos_edges, image, dens
         sin_t = math.sqrt(0.0 if s2 < 0.0 else s2)
         phi = _TWO_PI * x + rot
         lx, ly, lz = sin_t * math.cos(phi), sin_t * math.sin(phi), cos_t
-        wx = lx * basis[0, 0] + ly * basis[1, 0] + lz * basis[2, 0]
-        wy = lx * basis[0, 1] + ly * basis[1, 1] + lz * basis[2, 1]
-        wz = lx * basis[0, 2] + ly * basis[1, 2] + lz * basis[2, 2]
+        wx, wy, wz = _world3(lx, ly, lz, basis[0], basis[1], basis[2])
         wi[i, 0], wi[i, 1], wi[i, 2] = wx, wy, wz
         row, col = _texel_of(basis, rot, h, w, wx, wy, wz)
         for c in range(3):

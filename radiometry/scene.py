@@ -55,7 +55,7 @@ import trimesh
 
 from . import lights as _lights
 from .brdfs import BRDF, MODELS, make_brdf
-from .frames import dot, normalize
+from .frames import _dot3, dot, normalize
 from .jit import kernel
 from .lights import AmbientLight, DirectionalLight, Heuristic, InverseSquare, Light, PointLight
 from .samplers import KINDS as SAMPLERS
@@ -1539,11 +1539,9 @@ def _camera_directions(xy, width, height, half_w, half_h, forward, right, vertic
     for i in range(n):
         sx = (2.0 * xy[i, 0] / width - 1.0) * half_w
         sy = (1.0 - 2.0 * xy[i, 1] / height) * half_h
-        length2 = 0.0
         for k in range(3):
             d[i, k] = forward[k] + sx * right[k] + sy * vertical[k]
-            length2 += d[i, k] * d[i, k]
-        length = np.sqrt(length2)
+        length = np.sqrt(_dot3(d[i, 0], d[i, 1], d[i, 2], d[i, 0], d[i, 1], d[i, 2]))
         if length > 0.0:
             for k in range(3):
                 d[i, k] = d[i, k] / length

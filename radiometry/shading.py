@@ -25,7 +25,7 @@ from functools import cached_property
 import numpy as np
 
 from .estimators import Surface, make_surface
-from .frames import normalize
+from .frames import _dot3, normalize
 from .jit import kernel
 
 __all__ = ["SHADING_MODES", "Geometry"]
@@ -197,7 +197,7 @@ def _phong_normals(faces, normals, tangents, face, u, v, ng):
         for k in range(3):
             ns[i, k] = w0 * normals[a, k] + u[i] * normals[b, k] + v[i] * normals[c, k]
             tangent[i, k] = w0 * tangents[a, k] + u[i] * tangents[b, k] + v[i] * tangents[c, k]
-        length = np.sqrt(ns[i, 0] * ns[i, 0] + ns[i, 1] * ns[i, 1] + ns[i, 2] * ns[i, 2])
+        length = np.sqrt(_dot3(ns[i, 0], ns[i, 1], ns[i, 2], ns[i, 0], ns[i, 1], ns[i, 2]))
         if length > 0.0:
             for k in range(3):
                 ns[i, k] = ns[i, k] / length
