@@ -378,14 +378,24 @@ def _half_rows(wo, wi, h, valid):
     so = 1 if wo.shape[0] > 1 else 0
     si = 1 if wi.shape[0] > 1 else 0
     for i in range(h.shape[0]):
-        x = wo[i * so, 0] + wi[i * si, 0]
-        y = wo[i * so, 1] + wi[i * si, 1]
-        z = wo[i * so, 2] + wi[i * si, 2]
-        n2 = _dot3(x, y, z, x, y, z)
-        # |wo + wi|^2 = 2 + 2 cos(angle); 1e-24 keeps h accurate to ~1e-4 relative.
-        valid[i] = n2 > 1e-24
-        if valid[i]:
-            n = math.sqrt(n2)
-            h[i, 0], h[i, 1], h[i, 2] = x / n, y / n, z / n
-        else:
-            h[i, 0], h[i, 1], h[i, 2] = 0.0, 0.0, 1.0
+        h[i, 0], h[i, 1], h[i, 2], _, _, valid[i] = _half3(
+            wo[i * so, 0], wo[i * so, 1], wo[i * so, 2], wi[i * si, 0], wi[i * si, 1], wi[i * si, 2])
+
+
+# |wo + wi|^2 = 2 + 2 cos(angle) at or below which h is undefined; 1e-24 keeps
+# h accurate to ~1e-4 relative.
+HALF_EPS2 = 1e-24
+
+
+@kernel(inline="always")
+def _half3(ox, oy, oz, ix, iy, iz):
+    """``(hx, hy, hz, |wo + wi|², |wo + wi|, valid)`` of one pair, as :func:`half_vector`.
+
+    ``h`` is (0, 0, 1) where it is undefined (``valid`` false).
+    """
+    x, y, z = ox + ix, oy + iy, oz + iz
+    n2 = _dot3(x, y, z, x, y, z)
+    n = math.sqrt(n2)
+    if n2 > HALF_EPS2:
+        return x / n, y / n, z / n, n2, n, True
+    return 0.0, 0.0, 1.0, n2, n, False

@@ -67,7 +67,7 @@ import scipy.special.cython_special as cython_special
 from numba import types
 from numba.extending import get_cython_function_address
 
-from ..frames import _dot3, dot
+from ..frames import _dot3, _half3, dot
 from ..jit import kernel
 from ..validation import as_rows
 from .base import BRDF, Flags, Sample, finish_sample, param, sample_rows
@@ -346,14 +346,9 @@ def _terms(ox, oy, oz, ix, iy, iz, ax, ay, lax, lay, dist, separable, need_value
     ``need_value`` / ``need_pdf`` skip what the caller does not use
     (compile-time constants at every call, so the branches fold away).
     """
-    sx, sy, sz = ox + ix, oy + iy, oz + iz
-    # Dot products in radiometry.frames.dot's order, so the sums round as the numpy code's did.
-    n2 = _dot3(sx, sy, sz, sx, sy, sz)
-    # |wo + wi|² = 2 + 2 cos(angle); 1e-24 keeps h accurate to ~1e-4 relative.
-    if not (n2 > 1e-24 and oz > 0 and iz > 0):
+    hx, hy, hz, n2, _, valid = _half3(ox, oy, oz, ix, iy, iz)
+    if not (valid and oz > 0 and iz > 0):
         return 0.0, 0.0, n2
-    n = math.sqrt(n2)
-    hx, hy, hz = sx / n, sy / n, sz / n
     d = _ndf(hx, hy, hz, ax, ay, dist)
     lam_o = _smith_lambda(ox, oy, oz, lax, lay, dist)
     o_h = _dot3(ox, oy, oz, hx, hy, hz)

@@ -40,7 +40,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..frames import Frame, reflect
+from ..frames import HALF_EPS2, Frame, reflect
 from ..warps import square_to_cosine_hemisphere
 from .base import BRDF, Flags, Sample, colour_sum, make_sample, mean_colour, param, split_lobe
 
@@ -58,9 +58,6 @@ __all__ = [
 
 _INV_PI = 1.0 / np.pi
 _INV_2PI = 0.5 / np.pi
-# |wo + wi|² at or below this leaves the half vector undefined (the threshold
-# of frames.half_vector): the half-vector lobes are 0 there.
-_HALF_EPS2 = 1e-24
 # Lobes with a 1/cos divisor are 0 where the divisor is at or below this, so
 # f_r stays finite (the Mirror's rule); f_r cos θi is bounded anyway.
 TINY_DIVISOR = 1e-300
@@ -187,7 +184,7 @@ def half_vector_lobe(wo, wi, up, nu, nv):
     hz = wo[..., 2] + wi[..., 2]
     s2 = hx * hx + hy * hy
     n2 = s2 + hz * hz
-    valid = up & (n2 > _HALF_EPS2)
+    valid = up & (n2 > HALF_EPS2)
     safe_n2 = np.where(valid, n2, 1.0)
     if nu == nv:
         e = nu

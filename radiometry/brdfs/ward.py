@@ -46,7 +46,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..frames import _dot3
+from ..frames import _dot3, _half3
 from ..jit import kernel
 from ..validation import as_rows
 from ..warps import square_to_cosine_hemisphere
@@ -77,13 +77,8 @@ def _terms(ox, oy, oz, ix, iy, iz, ax, ay, variant, log_scale, p, need_pdf):
     """
     lobe = 0.0
     pdf_s = 0.0
-    sx, sy, sz = ox + ix, oy + iy, oz + iz
-    # In radiometry.frames.dot's order, so the sum rounds as the numpy code's did.
-    n2 = _dot3(sx, sy, sz, sx, sy, sz)
-    # |wo + wi|² = 2 + 2 cos(angle); 1e-24 keeps h accurate to ~1e-4 relative.
-    if n2 > 1e-24 and oz > 0 and iz > 0:
-        n = math.sqrt(n2)
-        hx, hy, hz = sx / n, sy / n, sz / n
+    hx, hy, hz, _, n, valid = _half3(ox, oy, oz, ix, iy, iz)
+    if valid and oz > 0 and iz > 0:
         # wo·h = wi·h = |wo + wi| / 2: symmetric in wo and wi and never rounded to <= 0.
         k_dot_h = 0.5 * n
         e = _scaled_tan2(hx, hy, hz, ax, ay)
