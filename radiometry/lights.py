@@ -41,7 +41,7 @@ from .frames import Frame, _dot3, _world3
 from .io import load_image
 from .jit import kernel
 from .validation import as_array, as_color, as_directions, as_vectors, check_range, describe
-from .warps import sphere_point, split_point
+from .warps import _max0, sphere_point, split_point
 
 __all__ = [
     "Incident",
@@ -478,6 +478,14 @@ def _unit_pairs(u) -> np.ndarray:
 _TWO_PI = 2.0 * np.pi
 
 
+@kernel(inline="always")
+def _store(L, pdf, i, colour, density):
+    """Row ``i`` of a lookup's radiance ``L`` (N, C) and density ``pdf`` (N,)."""
+    for c in range(L.shape[1]):
+        L[i, c] = colour[c]
+    pdf[i] = density
+
+
 @kernel
 def _half(up, x, y, z):
     """1 where world direction ``(x, y, z)`` has ω·up >= 0 (the horizon included), else 0."""
@@ -506,9 +514,7 @@ def _two_sided_lookup(dirs, up, radiance, density):
     pdf = np.empty(n)
     for i in range(n):
         k = _half(up, dirs[i, 0], dirs[i, 1], dirs[i, 2])
-        for c in range(n_c):
-            L[i, c] = radiance[k, c]
-        pdf[i] = density[k]
+        _store(L, pdf, i, radiance[k], density[k])
     return L, pdf
 
 
@@ -559,9 +565,7 @@ def _two_sided_sample(u, warp, p_upper, basis, up, radiance, density):
             x, y, z = _world3(lx, ly, lz, basis[0], basis[1], basis[2])
         wi[i, 0], wi[i, 1], wi[i, 2] = x, y, z
         k = _half(up, x, y, z)
-        for c in range(n_c):
-            L[i, c] = radiance[k, c]
-        pdf[i] = density[k]
+        _store(L, pdf, i, radiance[k], density[k])
     return wi, L, pdf
 
 
@@ -635,9 +639,7 @@ def _envmap_lookup(dirs, basis, rot, image, density):
     pdf = np.empty(n)
     for i in range(n):
         row, col = _texel_of(basis, rot, h, w, dirs[i, 0], dirs[i, 1], dirs[i, 2])
-        for c in range(3):
-            L[i, c] = image[row, col, c]
-        pdf[i] = density[row, col]
+        _store(L, pdf, i, image[row, col], density[row, col])
     return L, pdf
 
 
@@ -667,15 +669,13 @@ def _envmap_sample(u, basis, rot, marginal_cdf, cond_cdf, cos_edges, image, dens
         c0, c1 = cos_edges[row], cos_edges[row + 1]
         cos_t = c0 + frac * (c1 - c0)
         s2 = (1.0 - cos_t) * (1.0 + cos_t)
-        sin_t = math.sqrt(0.0 if s2 < 0.0 else s2)
+        sin_t = math.sqrt(_max0(s2))
         phi = _TWO_PI * x + rot
         lx, ly, lz = sin_t * math.cos(phi), sin_t * math.sin(phi), cos_t
         wx, wy, wz = _world3(lx, ly, lz, basis[0], basis[1], basis[2])
         wi[i, 0], wi[i, 1], wi[i, 2] = wx, wy, wz
         row, col = _texel_of(basis, rot, h, w, wx, wy, wz)
-        for c in range(3):
-            L[i, c] = image[row, col, c]
-        pdf[i] = density[row, col]
+        _store(L, pdf, i, image[row, col], density[row, col])
     return wi, L, pdf
 
 
