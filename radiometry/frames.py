@@ -382,6 +382,13 @@ def _half_rows(wo, wi, h, valid):
             wo[i * so, 0], wo[i * so, 1], wo[i * so, 2], wi[i * si, 0], wi[i * si, 1], wi[i * si, 2])
 
 
+@kernel(inline="always")
+def _reflect3(x, y, z, hx, hy, hz):
+    """``2 (w . h) h - w``: the mirror image of ``w`` about the unit vector ``h``, as :func:`reflect`."""
+    w_h2 = 2.0 * _dot3(x, y, z, hx, hy, hz)
+    return w_h2 * hx - x, w_h2 * hy - y, w_h2 * hz - z
+
+
 # |wo + wi|^2 = 2 + 2 cos(angle) at or below which h is undefined; 1e-24 keeps
 # h accurate to ~1e-4 relative.
 HALF_EPS2 = 1e-24

@@ -92,14 +92,25 @@ def _direction_pdf_rows(v, z_min, value, cosine, out):
     sv = 1 if value.shape[0] > 1 else 0
     for i in range(out.shape[0]):
         x, y, z = v[i, 0], v[i, 1], v[i, 2]
-        # |v|² summed in numpy einsum's order, as radiometry.frames.dot.
-        unit = abs((x * x + z * z) + y * y - 1.0) < 1e-6
-        if not (unit and z >= z_min[i * sz, 0]):
+        if not (_is_unit(x, y, z) and z >= z_min[i * sz, 0]):
             out[i] = 0.0
         elif cosine:
             out[i] = _max0(z) * value[i * sv, 0]
         else:
             out[i] = value[i * sv, 0]
+
+
+@kernel(inline="always")
+def _is_unit(x, y, z):
+    """Whether ``(x, y, z)`` has unit length to 1e-6: the domain test of every direction pdf."""
+    # |v|² summed in numpy einsum's order, as radiometry.frames.dot.
+    return abs((x * x + z * z) + y * y - 1.0) < 1e-6
+
+
+@kernel
+def cosine_pdf(x, y, z):
+    """The scalar form of :func:`square_to_cosine_hemisphere_pdf`: cos θ / π for unit directions, 1/sr."""
+    return _max0(z) * _INV_PI if _is_unit(x, y, z) and z >= 0.0 else 0.0
 
 
 def square_to_uniform_disk_concentric(u: np.ndarray) -> np.ndarray:

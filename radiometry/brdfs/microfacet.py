@@ -67,7 +67,7 @@ import scipy.special.cython_special as cython_special
 from numba import types
 from numba.extending import get_cython_function_address
 
-from ..frames import _dot3, _half3, dot
+from ..frames import _dot3, _half3, _reflect3, dot
 from ..jit import kernel
 from ..validation import as_rows
 from .base import BRDF, Flags, Sample, finish_sample, param, sample_rows
@@ -435,8 +435,7 @@ def _sample_rows(wo, u, ax, ay, lax, lay, dist, separable, f0, fresnel, wi, valu
         nm = math.sqrt(_dot3(mx, my, mz, mx, my, mz))
         if nm > 0:
             mx, my, mz = mx / nm, my / nm, mz / nm
-        o_m2 = 2.0 * _dot3(ox, oy, oz, mx, my, mz)
-        ix, iy, iz = o_m2 * mx - ox, o_m2 * my - oy, o_m2 * mz - oz
+        ix, iy, iz = _reflect3(ox, oy, oz, mx, my, mz)
         wi[r, 0], wi[r, 1], wi[r, 2] = ix, iy, iz
         base, p, n2 = _terms(ox, oy, oz, ix, iy, iz, ax, ay, lax, lay, dist, separable, True, True)
         _put_value(value, r, base, ox, oy, oz, ix, iy, iz, n2, f0, fresnel)

@@ -46,10 +46,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..frames import _dot3, _half3
+from ..frames import _dot3, _half3, _reflect3
 from ..jit import kernel
 from ..validation import as_rows
-from ..warps import square_to_cosine_hemisphere
+from ..warps import cosine_pdf, square_to_cosine_hemisphere
 from .base import BRDF, Flags, Sample, finish_sample, mean_colour, param, sample_rows
 from .microfacet import _scaled_tan2
 
@@ -97,9 +97,8 @@ def _terms(ox, oy, oz, ix, iy, iz, ax, ay, variant, log_scale, p, need_pdf):
     if not need_pdf:
         return diffuse, lobe, 0.0
     pdf_d = 0.0
-    # As warps.square_to_cosine_hemisphere_pdf: cos θi / π for unit wi on z >= 0.
-    if oz > 0 and abs(_dot3(ix, iy, iz, ix, iy, iz) - 1.0) < 1e-6:
-        pdf_d = max(iz, 0.0) * _INV_PI
+    if oz > 0:
+        pdf_d = cosine_pdf(ix, iy, iz)
     return diffuse, lobe, p * pdf_s + (1.0 - p) * pdf_d
 
 
@@ -145,8 +144,7 @@ def _sample_rows(wo, u, wi_d, kd, ks, ax, ay, variant, log_scale, p, wi, value, 
             hx, hy = t * ax * math.cos(psi), t * ay * math.sin(psi)
             nh = math.sqrt(_dot3(hx, hy, 1.0, hx, hy, 1.0))
             hx, hy, hz = hx / nh, hy / nh, 1.0 / nh
-            o_h2 = 2.0 * _dot3(ox, oy, oz, hx, hy, hz)
-            ix, iy, iz = o_h2 * hx - ox, o_h2 * hy - oy, o_h2 * hz - oz
+            ix, iy, iz = _reflect3(ox, oy, oz, hx, hy, hz)
         else:
             ix, iy, iz = wi_d[r * su, 0], wi_d[r * su, 1], wi_d[r * su, 2]
         wi[r, 0], wi[r, 1], wi[r, 2] = ix, iy, iz
