@@ -541,6 +541,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     """Entry point of the ``radiometry`` console script."""
+    from .allocator import retain_freed_memory
+
+    retain_freed_memory()  # renders reuse their temporaries' pages (see radiometry.allocator)
     try:
         parser = build_parser()  # imports most of the library: a Ctrl-C here is common
         args, extra = parser.parse_known_args(argv)
