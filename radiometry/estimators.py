@@ -20,6 +20,7 @@ Pharr, Jakob, Humphreys (2023), PBRT 4th ed., 13.4 (direct lighting).
 
 from __future__ import annotations
 
+import math
 import weakref
 from dataclasses import dataclass
 from functools import lru_cache
@@ -27,8 +28,9 @@ from functools import lru_cache
 import numpy as np
 
 from .brdfs import BRDF, Flags, Lambert
-from .frames import Frame, _dot3, dot
+from .frames import Frame, _dot3, _frame3, dot
 from .jit import kernel
+from .validation import as_directions, unit3
 from .warps import (
     square_to_cosine_hemisphere,
     square_to_cosine_hemisphere_pdf,
@@ -121,8 +123,55 @@ def make_surface(p, ng, ns, tangent, wo, material, *, two_sided: bool = True) ->
         raise ValueError(f"p must have shape (N, 3), got shape {p.shape}")
     ng, ns, tangent, wo = (_rows3(name, a, len(p)) for name, a in
                            (("ng", ng), ("ns", ns), ("tangent", tangent), ("wo", wo)))
-    ng, ns = _orient_normals(ng, ns, wo, two_sided)
-    return Surface(p, ng, Frame.from_normal_tangent(ns, tangent), wo, np.asarray(material, dtype=np.int64))
+    m = len(p)
+    ng_out, fs, ft, fn = np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 3))
+    if not _surface_rows(ng, ns, tangent, wo, two_sided, ng_out, fs, ft, fn):
+        # A zero or non-finite geometric normal: the only way a row can fail.
+        as_directions("normal", ng)
+        raise ValueError("normal: no shading frame for some point (zero or non-finite normals)")
+    return Surface(p, ng_out, Frame(fs, ft, fn), wo, np.asarray(material, dtype=np.int64))
+
+
+@kernel
+def _surface_rows(ng, ns, tangent, wo, two_sided, ng_out, s, t, n):
+    """Normals turned toward ``wo`` and the shading frame about the shading normal, in one pass.
+
+    Two-sided: both normals flip where ``ng . wo < 0``. A shading normal on
+    the far side of the geometric one (bad mesh normals, also a zero or NaN
+    one) is unusable and replaced by the geometric normal. The frame is
+    :meth:`radiometry.frames.Frame.from_normal_tangent` of the unit shading
+    normal and the tangent hint.
+
+    Parameters
+    ----------
+    ng, ns, tangent, wo : (N, 3) float64
+    two_sided : bool
+    ng_out, s, t, n : (N, 3) float64
+        Output: oriented geometric normals and the frames.
+
+    Returns
+    -------
+    bool
+        False if a row's normal is zero or not finite (outputs then incomplete).
+    """
+    for i in range(ng.shape[0]):
+        gx, gy, gz = ng[i, 0], ng[i, 1], ng[i, 2]
+        if two_sided and _dot3(gx, gy, gz, wo[i, 0], wo[i, 1], wo[i, 2]) < 0.0:
+            gx, gy, gz = -gx, -gy, -gz
+            nx, ny, nz = -ns[i, 0], -ns[i, 1], -ns[i, 2]
+        else:
+            nx, ny, nz = ns[i, 0], ns[i, 1], ns[i, 2]
+        if not _dot3(nx, ny, nz, gx, gy, gz) > 0.0:
+            nx, ny, nz = gx, gy, gz
+        if not (math.isfinite(nx) and math.isfinite(ny) and math.isfinite(nz)) \
+                or max(abs(nx), abs(ny), abs(nz)) <= 1e-300:
+            return False
+        nx, ny, nz = unit3(nx, ny, nz)
+        ng_out[i, 0], ng_out[i, 1], ng_out[i, 2] = gx, gy, gz
+        n[i, 0], n[i, 1], n[i, 2] = nx, ny, nz
+        (s[i, 0], s[i, 1], s[i, 2]), (t[i, 0], t[i, 1], t[i, 2]) = _frame3(
+            nx, ny, nz, tangent[i, 0], tangent[i, 1], tangent[i, 2])
+    return True
 
 
 def _rows3(name: str, a, n: int) -> np.ndarray:
@@ -131,39 +180,6 @@ def _rows3(name: str, a, n: int) -> np.ndarray:
     if a.shape not in ((n, 3), (3,)):
         raise ValueError(f"{name} must have shape ({n}, 3) or (3,), got shape {a.shape}")
     return np.ascontiguousarray(np.broadcast_to(a, (n, 3)))
-
-
-@kernel
-def _orient_normals(ng, ns, wo, two_sided):
-    """Geometric and shading normals turned toward ``wo`` (two-sided), in one pass.
-
-    A shading normal on the far side of the geometric one (bad mesh normals)
-    is unusable and replaced by the geometric normal.
-
-    Parameters
-    ----------
-    ng, ns, wo : (N, 3) float64
-    two_sided : bool
-
-    Returns
-    -------
-    ng, ns : (N, 3) float64
-        New arrays.
-    """
-    n = ng.shape[0]
-    ng_out = np.empty((n, 3))
-    ns_out = np.empty((n, 3))
-    for i in range(n):
-        side = 1.0
-        if two_sided and _dot3(ng[i, 0], ng[i, 1], ng[i, 2], wo[i, 0], wo[i, 1], wo[i, 2]) < 0.0:
-            side = -1.0
-        for k in range(3):
-            ng_out[i, k] = ng[i, k] * side
-            ns_out[i, k] = ns[i, k] * side
-        if not _dot3(ns_out[i, 0], ns_out[i, 1], ns_out[i, 2], ng_out[i, 0], ng_out[i, 1], ng_out[i, 2]) > 0.0:
-            for k in range(3):
-                ns_out[i, k] = ng_out[i, k]
-    return ng_out, ns_out
 
 
 class HemisphereSum:

@@ -173,27 +173,29 @@ def _frame_rows(n, tangent, s, t):
     """
     st = 1 if tangent.shape[0] > 1 else 0
     for i in range(n.shape[0]):
-        x, y, z = n[i, 0], n[i, 1], n[i, 2]
-        tx, ty, tz = tangent[i * st, 0], tangent[i * st, 1], tangent[i * st, 2]
-        tn = _dot3(tx, ty, tz, x, y, z)
-        px, py, pz = tx - tn * x, ty - tn * y, tz - tn * z
-        plen2 = _dot3(px, py, pz, px, py, pz)
-        tlen2 = _dot3(tx, ty, tz, tx, ty, tz)
-        # Below this relative length the projected hint is dominated by
-        # rounding. The floor's bound is a constant: computing the subnormal
-        # 1e-12 * 1e-300 per row (zero hints) takes a microcode assist.
-        bound = _MIN_PLEN2 if tlen2 < 1e-300 else 1e-12 * tlen2
-        if plen2 > bound:
-            p = math.sqrt(plen2)
-            sx, sy, sz = px / p, py / p, pz / p
-            s[i, 0], s[i, 1], s[i, 2] = sx, sy, sz
-            t[i, 0], t[i, 1], t[i, 2] = y * sz - z * sy, z * sx - x * sz, x * sy - y * sx
-        else:
-            sign = 1.0 if z >= 0.0 else -1.0
-            a = -1.0 / (sign + z)
-            b = x * y * a
-            s[i, 0], s[i, 1], s[i, 2] = 1.0 + sign * x * x * a, sign * b, -sign * x
-            t[i, 0], t[i, 1], t[i, 2] = b, sign + y * y * a, -y
+        (s[i, 0], s[i, 1], s[i, 2]), (t[i, 0], t[i, 1], t[i, 2]) = _frame3(
+            n[i, 0], n[i, 1], n[i, 2], tangent[i * st, 0], tangent[i * st, 1], tangent[i * st, 2])
+
+
+@kernel(inline="always")
+def _frame3(x, y, z, tx, ty, tz):
+    """``(s, t)`` of one unit normal ``(x, y, z)`` and tangent hint, as :func:`_frame_rows`."""
+    tn = _dot3(tx, ty, tz, x, y, z)
+    px, py, pz = tx - tn * x, ty - tn * y, tz - tn * z
+    plen2 = _dot3(px, py, pz, px, py, pz)
+    tlen2 = _dot3(tx, ty, tz, tx, ty, tz)
+    # Below this relative length the projected hint is dominated by
+    # rounding. The floor's bound is a constant: computing the subnormal
+    # 1e-12 * 1e-300 per row (zero hints) takes a microcode assist.
+    bound = _MIN_PLEN2 if tlen2 < 1e-300 else 1e-12 * tlen2
+    if plen2 > bound:
+        p = math.sqrt(plen2)
+        sx, sy, sz = px / p, py / p, pz / p
+        return (sx, sy, sz), (y * sz - z * sy, z * sx - x * sz, x * sy - y * sx)
+    sign = 1.0 if z >= 0.0 else -1.0
+    a = -1.0 / (sign + z)
+    b = x * y * a
+    return (1.0 + sign * x * x * a, sign * b, -sign * x), (b, sign + y * y * a, -y)
 
 
 @dataclass(frozen=True, eq=False)

@@ -159,17 +159,24 @@ def _unit_rows(v, eps, normalize, out):
             status = _ZERO_LENGTH
         if status != _VALID or not normalize:
             continue
-        # Summed in numpy einsum's order, as radiometry.frames.dot (which imports this module).
-        n2 = (x * x + z * z) + y * y
-        # |v|² overflows for |v| > 1e154 and underflows for |v| < 1e-154:
-        # there the vector is first scaled by its largest component.
-        if math.isfinite(n2) and n2 > 1e-300:
-            n = math.sqrt(n2)
-        else:
-            x, y, z = x / big, y / big, z / big
-            n = math.sqrt((x * x + z * z) + y * y)
-        out[i, 0], out[i, 1], out[i, 2] = x / n, y / n, z / n
+        out[i, 0], out[i, 1], out[i, 2] = unit3(x, y, z)
     return status
+
+
+@kernel(inline="always")
+def unit3(x, y, z):
+    """``v / |v|`` of one finite, non-zero 3-vector, safe from over- and underflow of |v|²."""
+    # Summed in numpy einsum's order, as radiometry.frames.dot (which imports this module).
+    n2 = (x * x + z * z) + y * y
+    # |v|² overflows for |v| > 1e154 and underflows for |v| < 1e-154:
+    # there the vector is first scaled by its largest component.
+    if math.isfinite(n2) and n2 > 1e-300:
+        n = math.sqrt(n2)
+    else:
+        big = max(abs(x), abs(y), abs(z))
+        x, y, z = x / big, y / big, z / big
+        n = math.sqrt((x * x + z * z) + y * y)
+    return x / n, y / n, z / n
 
 
 def as_rows(*arrays, dims=None) -> tuple[tuple[int, ...], list[np.ndarray]]:
