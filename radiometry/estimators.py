@@ -200,11 +200,8 @@ class HemisphereSum:
         """Radiance ``(N, 3)`` arriving from world directions ``dirs``."""
         return sum(_rgb(light.eval(dirs), len(dirs)) for light in self.lights)
 
-    def pdf(self, dirs: np.ndarray) -> np.ndarray:
-        return sum(light.pdf(dirs) for light in self.lights) / len(self.lights)
-
     def eval_pdf(self, dirs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`eval` (N, 3) and :meth:`pdf` (N,) at ``dirs``, one lookup per light."""
+        """Radiance ``(N, 3)`` and the mixture's density ``(N,)`` at ``dirs``, one lookup per light."""
         pairs = [light.eval_pdf(dirs) for light in self.lights]
         radiance = sum(_rgb(li, len(dirs)) for li, _ in pairs)
         return radiance, sum(pdf for _, pdf in pairs) / len(self.lights)
@@ -223,7 +220,7 @@ class HemisphereSum:
                 sel = choice == j
                 if sel.any():
                     wi[sel] = light.sample(points[sel], u[sel, 1:3])[0]
-        return wi, self.eval(wi), self.pdf(wi)
+        return (wi, *self.eval_pdf(wi))
 
 
 def _rgb(x, n: int) -> np.ndarray:

@@ -52,7 +52,7 @@ from embreex import rtcore_scene
 from embreex.mesh_construction import TriangleMesh
 
 from .jit import kernel
-from .validation import as_array, as_directions, as_vectors, describe
+from .validation import as_array, as_directions, as_vectors, describe, positive_int
 
 __all__ = ["Hits", "RayCaster"]
 
@@ -151,8 +151,8 @@ class RayCaster:
     """
 
     def __init__(self, meshes, *, threads: int | None = None, chunk: int = 65536):
-        self._threads = _positive_int("threads", (os.cpu_count() or 1) if threads is None else threads)
-        self._chunk = _positive_int("chunk", chunk)
+        self._threads = positive_int("threads", (os.cpu_count() or 1) if threads is None else threads)
+        self._chunk = positive_int("chunk", chunk)
         self._pool = None
         self._pool_lock = threading.Lock()
 
@@ -623,12 +623,6 @@ def _padded_offsets(counts) -> np.ndarray:
     """
     counts = np.asarray(counts, dtype=np.int64)
     return np.append(np.cumsum(counts) - counts, counts.sum() + 1)
-
-
-def _positive_int(name, value) -> int:
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) or value < 1:
-        raise ValueError(f"{name} must be a positive integer, got {value!r}")
-    return int(value)
 
 
 def _rows(name, value) -> np.ndarray:

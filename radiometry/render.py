@@ -29,6 +29,7 @@ from .frames import normalize
 from .jit import kernel
 from .samplers import KINDS, point_sets
 from .shading import SHADING_MODES, Geometry
+from .validation import positive_int
 
 __all__ = ["RenderResult", "render", "plans_for", "run_tiles"]
 
@@ -147,7 +148,7 @@ def render(
     seed = settings.seed if seed is None else int(seed)
     if spp < 1:
         raise ValueError(f"spp must be a positive integer, got {spp}")
-    threads = _thread_count(threads)
+    threads = positive_int("threads", (os.cpu_count() or 1) if threads is None else threads)
     _check_choice("shading", shading, SHADING_MODES)
     _check_choice("estimator", estimator, ESTIMATORS)
     _check_choice("sampler", sampler, KINDS)
@@ -234,14 +235,6 @@ def _add_by_pixel(total, radiance, s0, spp):
         row = (s0 + i) // spp
         for k in range(3):
             total[row, k] += radiance[i, k]
-
-
-def _thread_count(threads) -> int:
-    if threads is None:
-        return os.cpu_count() or 1
-    if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or threads < 1:
-        raise ValueError(f"threads must be a positive integer, got {threads!r}")
-    return int(threads)
 
 
 def run_tiles(work, starts, threads: int, done=None) -> None:

@@ -24,6 +24,8 @@ __all__ = [
     "as_vectors",
     "as_directions",
     "check_range",
+    "positive_int",
+    "unit3",
     "broadcast",
     "describe",
     "as_color",
@@ -258,6 +260,13 @@ def _kernel_operand(arr: np.ndarray) -> np.ndarray:
     if arr.flags.num & (_C_CONTIGUOUS | _WRITEABLE | _WARN_ON_WRITE) != _C_CONTIGUOUS | _WRITEABLE:
         return arr.copy()
     return arr
+
+
+def positive_int(name: str, value) -> int:
+    """``value`` as an int >= 1 (numpy integers too; bools and floats refused)."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise ValueError(f"{name} must be a positive integer, got {value!r}")
+    return int(value)
 
 
 def check_range(
