@@ -40,7 +40,7 @@ from .distributions import Distribution2D, invert_2d
 from .frames import Frame, _dot3, _world3
 from .io import load_image
 from .jit import kernel
-from .validation import as_array, as_color, as_directions, as_vectors, check_range, describe
+from .validation import as_array, as_color, as_directions, as_rows, as_vectors, check_range, describe
 from .warps import _max0, sphere_point, split_point
 
 __all__ = [
@@ -449,22 +449,13 @@ def _basis(frame: Frame) -> np.ndarray:
     return _frozen(np.stack([frame.s, frame.t, frame.n]))
 
 
-def _kernel_rows(a, width: int) -> np.ndarray:
-    """``a (..., width)`` as the C-contiguous, writable float64 ``(M, width)`` the kernels take.
-
-    A read-only input (a frozen vector, a broadcast view) is copied, so that it
-    does not compile a second, read-only signature of each kernel.
-    """
-    rows = np.ascontiguousarray(np.asarray(a, dtype=np.float64).reshape(-1, width))
-    return rows if rows.flags.writeable else rows.copy()
-
-
 def _directions(dirs) -> tuple[np.ndarray, tuple]:
     """World directions ``(..., 3)`` as kernel rows ``(M, 3)`` and their leading shape."""
     dirs = np.asarray(dirs, dtype=np.float64)
     if dirs.ndim == 0 or dirs.shape[-1] != 3:
         raise ValueError(f"dirs must have shape (..., 3), got shape {dirs.shape}")
-    return _kernel_rows(dirs, 3), dirs.shape[:-1]
+    lead, (rows,) = as_rows(dirs, dims=3)
+    return rows, lead
 
 
 def _unit_pairs(u) -> np.ndarray:
@@ -472,7 +463,7 @@ def _unit_pairs(u) -> np.ndarray:
     u = np.asarray(u, dtype=np.float64)
     if u.ndim != 2 or u.shape[1] < 2:
         raise IndexError(f"u must have shape (N, 2), got shape {u.shape}")
-    return _kernel_rows(u[:, :2], 2)
+    return as_rows(u[:, :2], dims=2)[1][0]
 
 
 _TWO_PI = 2.0 * np.pi

@@ -3,11 +3,12 @@
 A render walks the image in tiles of whole pixels; each tile's random points
 come from its own generator ``SeedSequence([seed, 2, first pixel])``, so the
 image depends only on the seed (and the chunk size, which sets where tiles
-start), never on the thread count or the order tiles finish in. Tiles run on a pool of threads (the compiled kernels
-and Embree release the GIL); each writes only its own pixels. Memory is
-bounded by the chunk size times the thread count, whatever the sample count:
-a pixel whose samples exceed a chunk is traced in several batches (each
-thread then also holds that pixel's point set, at most ``MAX_POINT_BYTES``).
+start), never on the thread count or the order tiles finish in. Tiles run
+on a pool of threads (the compiled kernels and Embree release the GIL); each
+writes only its own pixels. Memory is bounded by the chunk size times the
+thread count, whatever the sample count: a pixel whose samples exceed a
+chunk is traced in several batches (each thread then also holds that
+pixel's point set, at most ``MAX_POINT_BYTES``).
 
 Per pixel, ``spp`` samples jitter the position inside the pixel (a box
 filter) and drive one hemisphere sample each; every pixel gets its own
@@ -98,7 +99,7 @@ def _check_choice(name, value, allowed):
 def _progress(total: int, desc: str, enabled):
     from tqdm import tqdm
 
-    return tqdm(total=total, desc=desc, unit="rows", disable=(not sys.stderr.isatty()) if enabled is None else not enabled,
+    return tqdm(total=total, desc=desc, unit="px", disable=(not sys.stderr.isatty()) if enabled is None else not enabled,
                 leave=False)
 
 
