@@ -15,6 +15,7 @@ import pytest
 
 import experiments.runner as runner
 from experiments import ambient_vs_hemisphere, attenuation, convergence, shading
+from records import RECORD_KEYS
 
 TINY = {
     "shading": (shading, {"subdivisions": [1, 2], "size": 24, "spp": 1, "replicates": 2,
@@ -27,7 +28,6 @@ TINY = {
                                   "configs": ["ggx-0.4-sunsky"]}),
 }
 
-RECORD_KEYS = {"name", "description", "preset", "seed", "version", "figures", "summary", "headline", "results"}
 
 
 def _walk_numbers(obj, path="results"):

@@ -18,22 +18,9 @@ import pytest
 from experiments import MODULES, load
 from experiments import runner
 from experiments.runner import run_experiment
+from records import RECORD_KEYS, record_only, reject_constant
 
 EXPERIMENTS = ("lobes", "energy-conservation", "reciprocity", "sampling", "stability")
-RECORD_KEYS = {"name", "description", "preset", "seed", "version", "figures", "summary", "headline", "results"}
-
-
-def _reject_constant(token):
-    raise AssertionError(f"results.json contains {token}")
-
-
-def _record_only(self, fig, name, caption):
-    """Context.figure without the rendering: the record is the same, no PNG is drawn."""
-    import matplotlib.pyplot as plt
-
-    plt.close(fig)
-    self.figures.append({"file": f"{name}.png", "caption": caption})
-    return f"{name}.png"
 
 
 def _run_tiny(name, monkeypatch, out, seed=7, render=True):
@@ -41,7 +28,7 @@ def _run_tiny(name, monkeypatch, out, seed=7, render=True):
     monkeypatch.setitem(mod.PRESETS, "quick", mod.PRESETS["tiny"])
     with monkeypatch.context() as m:
         if not render:
-            m.setattr(runner.Context, "figure", _record_only)
+            m.setattr(runner.Context, "figure", record_only)
         run_experiment(name, quick=True, seed=seed, out=out, log=lambda *a: None)
     return out / name
 
@@ -60,7 +47,7 @@ def test_tiny_run_is_complete_and_deterministic(name, monkeypatch, tmp_path):
     second = _run_tiny(name, monkeypatch, tmp_path / "b", render=False)  # figures are not part of results.json
     raw = (first / "results.json").read_bytes()
     assert raw == (second / "results.json").read_bytes(), "same seed must give a bit-identical results.json"
-    record = json.loads(raw, parse_constant=_reject_constant)
+    record = json.loads(raw, parse_constant=reject_constant)
     assert RECORD_KEYS <= set(record)
     assert record["name"] == name and record["preset"] == "quick" and record["seed"] == 7
     assert isinstance(record["summary"], str) and len(record["summary"]) > 40

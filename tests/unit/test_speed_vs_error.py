@@ -19,28 +19,14 @@ from experiments import runner
 from experiments import speed_vs_error as sve
 from experiments.runner import run_experiment
 from radiometry.render import render
-
-RECORD_KEYS = {"name", "description", "preset", "seed", "version", "figures", "summary", "headline", "results"}
-
-
-def _reject_constant(token):
-    raise AssertionError(f"results.json contains {token}")
-
-
-def _record_only(self, fig, name, caption):
-    """Context.figure without drawing the PNG (the record is the same)."""
-    import matplotlib.pyplot as plt
-
-    plt.close(fig)
-    self.figures.append({"file": f"{name}.png", "caption": caption})
-    return f"{name}.png"
+from records import RECORD_KEYS, record_only, reject_constant
 
 
 def _run_tiny(monkeypatch, out, seed=5, draw=True, **overrides):
     with monkeypatch.context() as m:
         m.setitem(sve.PRESETS, "quick", dict(sve.PRESETS["tiny"], **overrides))
         if not draw:
-            m.setattr(runner.Context, "figure", _record_only)
+            m.setattr(runner.Context, "figure", record_only)
         run_experiment("speed-vs-error", quick=True, seed=seed, out=out, log=lambda *a: None)
     return out / "speed-vs-error"
 
@@ -60,7 +46,7 @@ def test_tiny_run_is_complete_and_deterministic(monkeypatch, tmp_path):
     second = _run_tiny(monkeypatch, tmp_path / "b", draw=False)
     raw = (first / "results.json").read_bytes()
     assert raw == (second / "results.json").read_bytes(), "same seed must give a bit-identical results.json"
-    record = json.loads(raw, parse_constant=_reject_constant)
+    record = json.loads(raw, parse_constant=reject_constant)
     assert RECORD_KEYS <= set(record)
     assert record["name"] == "speed-vs-error" and record["preset"] == "quick" and record["seed"] == 5
     assert "timings.json" in record["summary"] and record["headline"]
@@ -129,7 +115,7 @@ def test_pareto_front_and_efficiency():
 def test_tiny_run_with_mitsuba(monkeypatch, tmp_path):
     out = _run_tiny(monkeypatch, tmp_path / "m", draw=False, mitsuba=None, scenes=("ggx_dome",),
                     estimators=("mis", "auto"), samplers=("independent",))
-    res = json.loads((out / "results.json").read_text(), parse_constant=_reject_constant)["results"]
+    res = json.loads((out / "results.json").read_text(), parse_constant=reject_constant)["results"]
     m = res["scenes"]["ggx_dome"]["mitsuba"]
     ran = [v for v in bench.VARIANTS if "rmse" in m.get(v, {})]
     assert ran, m
