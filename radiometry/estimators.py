@@ -397,12 +397,6 @@ def _power_heuristic(pdf, other_pdf):
     return w
 
 
-def _eval_world(brdf: BRDF, surf: Surface, wo_l: np.ndarray, wi_w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """f_r for world directions ``wi_w`` (N, 3) -> ((N, 3) f, (N,) shading cos θi)."""
-    wi_l = surf.frame.to_local(wi_w)
-    return _rgb(brdf.eval(wo_l, wi_l), len(wi_w)), wi_l[:, 2]
-
-
 def _hemisphere_term(scene, brdf, surf, wo_l, strategy, u, hemi, shadows, caster):
     """One-sample estimate of the hemispherical integral per point, (N, 3)."""
     n = len(surf)
@@ -455,17 +449,46 @@ def _hemisphere_term(scene, brdf, surf, wo_l, strategy, u, hemi, shadows, caster
     return out
 
 
-def _discrete_term(scene, brdf, surf, wo_l, shadows, caster) -> np.ndarray:
-    """Exact sum over delta lights with one shadow ray each, (N, 3)."""
+def _discrete_term(scene, materials, surf, wo_l, groups, shadows, caster, out) -> None:
+    """Add the exact sum over delta lights, with one shadow ray each, to ``out`` (N, 3).
+
+    Every point is handled in one batch per light (incidence, frame
+    transform, shadow rays), so only the BRDF evaluation is split by
+    material.
+
+    Parameters
+    ----------
+    materials : sequence of Material
+    groups : list of (int, (M,) int or None)
+        Material index and the rows of ``surf`` that carry it (None: all).
+    """
+    # A delta lobe reflects a delta light toward a set of measure zero.
+    delta = [bool(materials[m].brdf.flags & Flags.DELTA) for m, _ in groups]
+    if not scene.discrete_lights or all(delta):
+        return
     n = len(surf)
-    out = np.zeros((n, 3))
-    if brdf.flags & Flags.DELTA:
-        return out  # a delta lobe reflects a delta light toward a set of measure zero
+    skip = None  # rows of delta materials: no shadow rays for them
+    if any(delta):
+        skip = np.zeros(n, dtype=bool)
+        for (_, idx), d in zip(groups, delta):
+            if d:
+                skip[idx] = True
+    groups = [g for g, d in zip(groups, delta) if not d]
     for light in scene.discrete_lights:
         inc = light.incident(surf.p)
         e = _rgb(inc.irradiance, n)
-        f, cos_i = _eval_world(brdf, surf, wo_l, inc.wi)
+        wi_l = surf.frame.to_local(inc.wi)
+        cos_i = wi_l[:, 2]
+        f = np.zeros((n, 3))
+        for m, idx in groups:
+            brdf = materials[m].brdf
+            if idx is None:
+                f = _rgb(brdf.eval(wo_l, wi_l), n)
+            else:
+                f[idx] = _rgb(brdf.eval(wo_l[idx], wi_l[idx]), len(idx))
         reach = _lit(inc.wi, surf.ng, e, cos_i)
+        if skip is not None:
+            reach &= ~skip
         if shadows and reach.any():
             idx = np.flatnonzero(reach)
             if np.all(np.isinf(inc.distance[idx])):
@@ -475,7 +498,6 @@ def _discrete_term(scene, brdf, surf, wo_l, shadows, caster) -> np.ndarray:
                 vis = caster._visible(surf.p[idx], surf.ng[idx], target)
             reach[idx] = vis
         _accumulate(out, f, e, cos_i, reach)
-    return out
 
 
 @kernel
@@ -527,19 +549,24 @@ def shade(scene, surf: Surface, u: np.ndarray | None, *, plans: dict, materials=
     if shadows and caster is None:
         caster = scene.caster()
     hemi = HemisphereSum(scene.hemispherical_lights)
-    out = np.zeros((len(surf), 3))
+    n = len(surf)
+    out = np.zeros((n, 3))
+    if not n:
+        return out
     # The materials present, in index order (a count is one pass; np.unique sorts).
-    for m in np.flatnonzero(np.bincount(surf.material)) if len(surf) else ():
-        idx = np.flatnonzero(surf.material == m)
-        sub = surf if len(idx) == len(surf) else surf.subset(idx)
-        mat = materials[int(m)]
-        wo_l = sub.frame.to_local(sub.wo)
-        term = _discrete_term(scene, mat.brdf, sub, wo_l, shadows, caster)
+    present = np.flatnonzero(np.bincount(surf.material))
+    groups = [(int(m), None if len(present) == 1 else np.flatnonzero(surf.material == m)) for m in present]
+    wo_l = surf.frame.to_local(surf.wo)
+    _discrete_term(scene, materials, surf, wo_l, groups, shadows, caster, out)
+    for m, idx in groups:
+        mat = materials[m]
+        rows = slice(None) if idx is None else idx
+        k = n if idx is None else len(idx)
         for amb in scene.ambient_lights:
-            term += _colour(mat.ka, len(idx)) * _colour(amb.intensity, len(idx))
-        strategy = plans[int(m)].strategy
-        if strategy not in ("none",):
-            term += _hemisphere_term(scene, mat.brdf, sub, wo_l, "brdf" if strategy == "delta" else strategy,
-                                     u if len(idx) == len(surf) else u[idx], hemi, shadows, caster)
-        out[idx] = term
+            out[rows] += _colour(mat.ka, k) * _colour(amb.intensity, k)
+        strategy = plans[m].strategy
+        if strategy != "none":
+            sub = surf if idx is None else surf.subset(idx)
+            out[rows] += _hemisphere_term(scene, mat.brdf, sub, wo_l[rows], "brdf" if strategy == "delta" else strategy,
+                                          u if u is None or idx is None else u[idx], hemi, shadows, caster)
     return out
