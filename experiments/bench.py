@@ -713,8 +713,6 @@ def tangent_frames(scene, export: MitsubaExport, mask) -> dict | None:
     import mitsuba as mi
 
     from radiometry.brdfs import GGX
-    from radiometry.frames import normalize
-    from radiometry.render import _take_hits
     from radiometry.shading import Geometry
 
     aniso = [k for k, o in enumerate(scene.objects)
@@ -728,9 +726,7 @@ def tangent_frames(scene, export: MitsubaExport, mask) -> dict | None:
     caster = scene.caster()
     hits = caster.intersect(o, d)
     sel = np.flatnonzero(mask.ravel() & np.isin(hits.geom, aniso))
-    h = _take_hits(hits, sel)
-    p = caster.hit_points(h)
-    surf = Geometry.from_scene(scene).hit_surface(h, p, normalize(o[sel] - p), "phong")
+    surf = Geometry.from_scene(scene).hit_surface(hits, cam.position, "phong", sel)
     variant = "llvm_ad_rgb" if mitsuba_status()["variants"].get("llvm_ad_rgb", {}).get("ok") else "scalar_rgb"
     mi.set_variant(variant)
     ms = mi.load_dict(export.scene_dict(mi))

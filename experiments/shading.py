@@ -193,7 +193,7 @@ def render_barycentric_variants(scene, spp: int, seed: int) -> dict:
             tangent = geom.interpolate(geom.tangents, face, u2, v2)
             surf = make_surface(p, hh.ng, ns, tangent, wo, geom.material[geom.face_object[face]])
         else:
-            surf = geom.hit_surface(hh, p, wo, "exact" if key == "exact" else "phong")
+            surf = geom.hit_surface(hits, cam.position, "exact" if key == "exact" else "phong", idx)
         radiance = np.zeros((len(xy), 3))
         radiance[idx] = shade(scene, surf, None, plans=plans, caster=caster)
         images[key] = radiance.reshape(h, w, spp, 3).mean(axis=2)

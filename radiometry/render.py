@@ -11,8 +11,10 @@ chunk is traced in several batches (each thread then also holds that
 pixel's point set, at most ``MAX_POINT_BYTES``).
 
 Per pixel, ``spp`` samples jitter the position inside the pixel (a box
-filter) and drive one hemisphere sample each; every pixel gets its own
-point set of ``spp`` points (:func:`radiometry.samplers.point_sets`).
+filter) and, where some material samples the hemisphere, drive one
+hemisphere sample each; every pixel gets its own point set of ``spp``
+points (:func:`radiometry.samplers.point_sets`) with only the dimensions
+the plans use.
 """
 
 from __future__ import annotations
@@ -26,7 +28,6 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .estimators import ESTIMATORS, EXACT_STRATEGIES, HEMI_DIMS, HemisphereSum, Plan, plan, shade
-from .frames import normalize
 from .jit import kernel
 from .samplers import KINDS, point_sets
 from .shading import SHADING_MODES, Geometry
@@ -40,6 +41,8 @@ DEFAULT_CHUNK = 1 << 15
 # The random points of one pixel are drawn at once (a stratified or Sobol set
 # must be whole); beyond this many bytes a request is refused up front.
 MAX_POINT_BYTES = 1 << 30
+# Plans that draw no hemisphere sample (a delta lobe still takes its u, unused).
+_UNSAMPLED = ("none", "closed-form")
 
 
 @dataclass
@@ -163,7 +166,9 @@ def render(
     geom = Geometry.from_scene(scene) if scene.objects else None
     hemi = HemisphereSum(scene.hemispherical_lights)
     plans = plans_for(scene, estimator)
-    dims = 2 + HEMI_DIMS
+    # Pixel jitter, and a hemisphere sample only where some material draws one: a scene lit by
+    # delta lights alone (or shaded in closed form) has nothing else random to draw.
+    dims = 2 + (HEMI_DIMS if any(p.strategy not in _UNSAMPLED for p in plans.values()) else 0)
     eye = np.asarray(cam.position, dtype=np.float64)
     image = np.zeros((height, width, 3))
 
@@ -293,15 +298,14 @@ def _trace(scene, cam, pixel, u, geom, caster, hemi, shading, plans, eye, vertex
         radiance[~hit] = hemi.eval(dirs[~hit])
     idx = np.flatnonzero(hit)
     if len(idx):
-        h = _take_hits(hits, idx)
         if shading == "gouraud":
+            h = _take_hits(hits, idx)
             radiance[idx] = geom.interpolate(vertex_colour, geom.global_faces(h), h.u, h.v)
         elif shading == "flat":
-            radiance[idx] = face_colour[geom.global_faces(h)]
+            radiance[idx] = face_colour[geom.global_faces(_take_hits(hits, idx))]
         else:
-            p = caster.hit_points(h)
-            surf = geom.hit_surface(h, p, normalize(eye - p), shading)
-            radiance[idx] = shade(scene, surf, u[idx, 2:], plans=plans, caster=caster)
+            surf = geom.hit_surface(hits, eye, shading, idx)
+            radiance[idx] = shade(scene, surf, u[idx, 2:] if u.shape[1] > 2 else None, plans=plans, caster=caster)
     return radiance
 
 

@@ -108,34 +108,43 @@ class Geometry:
         """(F, 3) triangle centroids."""
         return self.vertices[self.faces].mean(axis=1)
 
-    def hit_surface(self, hits, points: np.ndarray, wo: np.ndarray, mode: str) -> Surface:
-        """Per-pixel shading points for ``phong`` and ``exact`` modes.
+    def hit_surface(self, hits, eye, mode: str, idx=None) -> Surface:
+        """Per-pixel shading points for ``phong`` and ``exact`` modes, in one pass over the hits.
+
+        Positions are recomputed in float64 from the barycentrics, exactly
+        as :meth:`radiometry.rays.RayCaster.hit_points` does.
 
         Parameters
         ----------
         hits : Hits
-            Hits only (every entry a hit).
-        points : (N, 3) float
-            Hit positions.
-        wo : (N, 3) float
-            Unit directions toward the camera.
+            From ``scene.caster().intersect`` on the scene these tables were
+            built from (the indices are trusted, not checked).
+        eye : (3,) float
+            The camera position: ``wo`` points from each hit toward it.
+        mode : {'phong', 'exact'}
+        idx : (M,) int, optional
+            The rows of ``hits`` to shade, all of them hits (default: every row).
         """
-        face = self.global_faces(hits)
-        ns, tangent = _phong_normals(self.faces, self.normals, self.tangents, face,
-                                     np.ascontiguousarray(hits.u, dtype=np.float64),
-                                     np.ascontiguousarray(hits.v, dtype=np.float64),
-                                     np.ascontiguousarray(hits.ng, dtype=np.float64))
+        idx = np.arange(len(hits.t)) if idx is None else np.ascontiguousarray(idx, dtype=np.int64)
+        m = len(idx)
+        p, ng, ns, tangent, wo = (np.empty((m, 3)) for _ in range(5))
+        face, material = np.empty(m, dtype=np.int64), np.empty(m, dtype=np.int64)
+        _hit_rows(idx, np.ascontiguousarray(hits.geom, dtype=np.int64), np.ascontiguousarray(hits.prim, dtype=np.int64),
+                  np.ascontiguousarray(hits.u, dtype=np.float64), np.ascontiguousarray(hits.v, dtype=np.float64),
+                  np.ascontiguousarray(hits.ng, dtype=np.float64), self.face_offset, self.faces, self.vertices,
+                  self.normals, self.tangents, self.face_object, self.material, np.asarray(eye, dtype=np.float64),
+                  p, ng, ns, tangent, wo, face, material)
         if mode == "exact":
             obj = self.face_object[face]
             for k, sph in enumerate(self.spheres):
                 if sph is not None:
                     sel = np.flatnonzero(obj == k)
-                    n = sph[1] * normalize(points[sel] - sph[0])
+                    n = sph[1] * normalize(p[sel] - sph[0])
                     # A point at the centre has no radial direction: keep the face normal.
                     zero = ~np.any(n != 0.0, axis=1)
-                    n[zero] = hits.ng[sel[zero]]
+                    n[zero] = ng[sel[zero]]
                     ns[sel] = n
-        return make_surface(points, hits.ng, ns, tangent, wo, self.material[self.face_object[face]])
+        return make_surface(p, ng, ns, tangent, wo, material)
 
     def face_surface(self, faces: np.ndarray, eye: np.ndarray) -> Surface:
         """One shading point per triangle at its centroid with the face normal (flat)."""
@@ -166,42 +175,50 @@ class Geometry:
 
 
 @kernel
-def _phong_normals(faces, normals, tangents, face, u, v, ng):
-    """Interpolated unit vertex normals and interpolated tangents at hits.
+def _hit_rows(idx, geom, prim, bu, bv, hit_ng, face_offset, faces, vertices, normals, tangents, face_object,
+              object_material, eye, p, ng, ns, tangent, wo, face, material):
+    """Everything a shading point needs from a hit, gathered and interpolated in one pass.
 
-    Barycentric weights ``(1 - u - v, u, v)`` (Embree's convention). Where the
-    interpolated normals cancel (a crease), the face normal ``ng`` is the
-    honest fallback.
+    Barycentric weights ``(1 - u - v, u, v)`` (Embree's convention) give the
+    float64 position, the unit interpolated vertex normal and the
+    interpolated tangent. Where the interpolated normals cancel (a crease),
+    the face normal is the honest fallback.
 
     Parameters
     ----------
-    faces : (F, 3) int64
-    normals, tangents : (V, 3) float64
-    face : (N,) int64
-        Global face of each hit.
-    u, v : (N,) float64
-    ng : (N, 3) float64
-        Unit geometric normals.
-
-    Returns
-    -------
-    ns, tangent : (N, 3) float64
+    idx : (M,) int64
+        Rows of the hit arrays to use.
+    geom, prim : (N,) int64
+    bu, bv : (N,) float64
+    hit_ng : (N, 3) float64
+        The caster's hit record: object, face, barycentrics, unit face normal.
+    face_offset, faces, vertices, normals, tangents, face_object, object_material
+        The :class:`Geometry` tables.
+    eye : (3,) float64
+    p, ng, ns, tangent, wo : (M, 3) float64
+        Out: position, geometric normal, shading normal, tangent, unit
+        direction toward ``eye``.
+    face, material : (M,) int64
+        Out: global face and material index.
     """
-    n = face.shape[0]
-    ns = np.empty((n, 3))
-    tangent = np.empty((n, 3))
-    for i in range(n):
-        f = face[i]
+    for j in range(idx.shape[0]):
+        i = idx[j]
+        f = face_offset[geom[i]] + prim[i]
+        face[j] = f
+        material[j] = object_material[face_object[f]]
         a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
-        w0 = 1.0 - u[i] - v[i]
+        u, v = bu[i], bv[i]
+        w = 1.0 - u - v
         for k in range(3):
-            ns[i, k] = w0 * normals[a, k] + u[i] * normals[b, k] + v[i] * normals[c, k]
-            tangent[i, k] = w0 * tangents[a, k] + u[i] * tangents[b, k] + v[i] * tangents[c, k]
-        length = np.sqrt(_dot3(ns[i, 0], ns[i, 1], ns[i, 2], ns[i, 0], ns[i, 1], ns[i, 2]))
-        if length > 0.0:
-            for k in range(3):
-                ns[i, k] = ns[i, k] / length
-        else:
-            for k in range(3):
-                ns[i, k] = ng[i, k]
-    return ns, tangent
+            p[j, k] = w * vertices[a, k] + u * vertices[b, k] + v * vertices[c, k]
+            ns[j, k] = w * normals[a, k] + u * normals[b, k] + v * normals[c, k]
+            tangent[j, k] = w * tangents[a, k] + u * tangents[b, k] + v * tangents[c, k]
+            ng[j, k] = hit_ng[i, k]
+            wo[j, k] = eye[k] - p[j, k]
+        length = np.sqrt(_dot3(ns[j, 0], ns[j, 1], ns[j, 2], ns[j, 0], ns[j, 1], ns[j, 2]))
+        for k in range(3):
+            ns[j, k] = ns[j, k] / length if length > 0.0 else ng[j, k]
+        length = np.sqrt(_dot3(wo[j, 0], wo[j, 1], wo[j, 2], wo[j, 0], wo[j, 1], wo[j, 2]))
+        length = length if length > 0.0 else 1.0
+        for k in range(3):
+            wo[j, k] = wo[j, k] / length
