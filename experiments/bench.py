@@ -288,10 +288,28 @@ def _cpu() -> float:
     return r.ru_utime + r.ru_stime
 
 
+def settle(window: float = 0.02, limit: float = 1.0) -> None:
+    """Wait until no other thread of this process is running, before a timed render.
+
+    Dr.Jit's worker threads keep spinning for a while after a Mitsuba render
+    returns; a render timed in that moment shares the cores with them (the
+    lab's renders right after Mitsuba's ran about 30 % slower). Waits until
+    the process uses under a quarter of a core over ``window`` seconds, at
+    most ``limit`` seconds in all.
+    """
+    deadline = time.perf_counter() + limit
+    while time.perf_counter() < deadline:
+        c0 = _cpu()
+        time.sleep(window)
+        if _cpu() - c0 < 0.25 * window:
+            return
+
+
 def lab_render(scene, spp: int, estimator: str, sampler: str, seed: int, threads: int | None = None):
     """``(image, wall seconds, CPU seconds)`` of one lab render (all cores unless ``threads``)."""
     from radiometry.render import render
 
+    settle()
     c0, t0 = _cpu(), time.perf_counter()
     r = render(scene, spp=spp, estimator=estimator, sampler=sampler, seed=seed, progress=False, threads=threads)
     return r.image, time.perf_counter() - t0, _cpu() - c0
@@ -590,6 +608,7 @@ class MitsubaRenderer:
         per = spp
         if self.variant.startswith("llvm"):
             per = max(1, min(spp, _LLVM_PASS_SAMPLES // self.pixels))
+        settle()
         c0, t0 = _cpu(), time.perf_counter()
         acc, done, p = None, 0, 0
         while done < spp:
