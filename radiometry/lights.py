@@ -40,6 +40,7 @@ from .distributions import Distribution2D, invert_2d
 from .frames import Frame, _dot3, _world3
 from .io import load_image
 from .jit import kernel
+from .trig import cis_turns
 from .validation import as_array, as_color, as_directions, as_rows, as_vectors, check_range, describe
 from .warps import _max0, sphere_point, split_point
 
@@ -467,6 +468,7 @@ def _unit_pairs(u) -> np.ndarray:
 
 
 _TWO_PI = 2.0 * np.pi
+_INV_TWO_PI = 0.5 / np.pi
 
 
 @kernel(inline="always")
@@ -661,8 +663,8 @@ def _envmap_sample(u, basis, rot, marginal_cdf, cond_cdf, cos_edges, image, dens
         cos_t = c0 + frac * (c1 - c0)
         s2 = (1.0 - cos_t) * (1.0 + cos_t)
         sin_t = math.sqrt(_max0(s2))
-        phi = _TWO_PI * x + rot
-        lx, ly, lz = sin_t * math.cos(phi), sin_t * math.sin(phi), cos_t
+        cos_phi, sin_phi = cis_turns(x + rot * _INV_TWO_PI)
+        lx, ly, lz = sin_t * cos_phi, sin_t * sin_phi, cos_t
         wx, wy, wz = _world3(lx, ly, lz, basis[0], basis[1], basis[2])
         wi[i, 0], wi[i, 1], wi[i, 2] = wx, wy, wz
         row, col = _texel_of(basis, rot, h, w, wx, wy, wz)

@@ -23,6 +23,7 @@ import math
 import numpy as np
 
 from .jit import kernel
+from .trig import cis_turns, sincos_quarter
 from .validation import as_rows
 
 __all__ = [
@@ -126,27 +127,39 @@ def square_to_uniform_disk_concentric(u: np.ndarray) -> np.ndarray:
 
 @kernel
 def _concentric_rows(u, out):
-    """Concentric disk points of ``u`` (M, 2) into ``out`` (M, 2), or onto the hemisphere (M, 3).
-
-    The lift ``z = sqrt(1 - x² - y²)`` is Malley's method: it turns the
-    uniform disk density into the cosine-weighted hemisphere density.
-    """
+    """Concentric disk points of ``u`` (M, 2) into ``out`` (M, 2), or onto the hemisphere (M, 3)."""
     for i in range(u.shape[0]):
-        a = 2.0 * u[i, 0] - 1.0
-        b = 2.0 * u[i, 1] - 1.0
-        if abs(a) > abs(b):
-            r = a
-            phi = (np.pi / 4.0) * (b / a)
-        else:
-            r = b
-            phi = np.pi / 2.0 - (np.pi / 4.0) * (a / (b if b != 0.0 else 1.0))
-        if a == 0.0 and b == 0.0:
-            r = 0.0
-        dx, dy = r * math.cos(phi), r * math.sin(phi)
-        out[i, 0], out[i, 1] = dx, dy
         if out.shape[1] == 3:
-            z2 = 1.0 - dx * dx - dy * dy
-            out[i, 2] = math.sqrt(_max0(z2))
+            out[i, 0], out[i, 1], out[i, 2] = cosine_point(u[i, 0], u[i, 1])
+        else:
+            out[i, 0], out[i, 1] = concentric_point(u[i, 0], u[i, 1])
+
+
+@kernel
+def concentric_point(u0, u1):
+    """The scalar form of :func:`square_to_uniform_disk_concentric`: one disk point ``(x, y)``."""
+    a = 2.0 * u0 - 1.0
+    b = 2.0 * u1 - 1.0
+    # Wedges |a| > |b| at angle x = π/4 · b/a; the others at π/2 - x with
+    # x = π/4 · a/b, whose cosine and sine are sin x and cos x. Selects,
+    # not branches: random points would mispredict half of them.
+    first = abs(a) > abs(b)
+    r = a if first else b
+    num = b if first else a
+    s, c = sincos_quarter((np.pi / 4.0) * (num / (r if r != 0.0 else 1.0)))
+    return r * (c if first else s), r * (s if first else c)
+
+
+@kernel
+def cosine_point(u0, u1):
+    """The scalar form of :func:`square_to_cosine_hemisphere`: one direction ``(x, y, z)``.
+
+    The lift ``z = sqrt(1 - x² - y²)`` of a concentric disk point is
+    Malley's method: it turns the uniform disk density into the
+    cosine-weighted hemisphere density.
+    """
+    dx, dy = concentric_point(u0, u1)
+    return dx, dy, math.sqrt(_max0(1.0 - dx * dx - dy * dy))
 
 
 def square_to_uniform_disk_concentric_pdf(p: np.ndarray) -> np.ndarray:
@@ -185,8 +198,8 @@ def sphere_point(u0, u1, full):
         z = u0
         r2 = (1.0 - z) * (1.0 + z)
     r = math.sqrt(_max0(r2))
-    phi = 2.0 * np.pi * u1
-    return r * math.cos(phi), r * math.sin(phi), z
+    c, s = cis_turns(u1)
+    return r * c, r * s, z
 
 
 def square_to_uniform_sphere(u: np.ndarray) -> np.ndarray:

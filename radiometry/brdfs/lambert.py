@@ -16,7 +16,7 @@ import numpy as np
 
 from ..jit import kernel
 from ..validation import as_rows
-from ..warps import square_to_cosine_hemisphere, square_to_cosine_hemisphere_pdf
+from ..warps import cosine_pdf, cosine_point, square_to_cosine_hemisphere_pdf
 from .base import BRDF, Flags, Sample, colour_sum, finish_sample, param, sample_rows
 
 _INV_PI = 1.0 / np.pi
@@ -40,19 +40,21 @@ def _eval_rows(wo, wi, kd, out):
 
 
 @kernel
-def _sample_rows(wo, wi_s, pdf_s, kd, wi, value, pdf, weight):
-    """Samples of rows ``wo`` (M or 1, 3) in the directions ``wi_s`` of density ``pdf_s`` ((M or 1, 3), (M or 1,)).
+def _sample_rows(wo, u, kd, wi, value, pdf, weight):
+    """Cosine-weighted samples of rows ``wo`` (M or 1, 3) driven by ``u[:, 1:3]`` (M or 1, >= 3).
 
     Writes wi (M, 3), value and weight (M, len(kd)) and pdf (M,), with the
-    semantics of :func:`radiometry.brdfs.base.make_sample`.
+    semantics of :func:`radiometry.brdfs.base.make_sample`; a ``wo`` at or
+    below the horizon gives an invalid sample (pdf 0).
     """
     so = 1 if wo.shape[0] > 1 else 0
-    si = 1 if wi_s.shape[0] > 1 else 0
-    sp = 1 if pdf_s.shape[0] > 1 else 0
+    su = 1 if u.shape[0] > 1 else 0
     for r in range(pdf.shape[0]):
-        wi[r, 0], wi[r, 1], wi[r, 2] = wi_s[r * si, 0], wi_s[r * si, 1], wi_s[r * si, 2]
-        _put_value(value, r, wo[r * so, 2], wi[r, 2], kd)
-        finish_sample(value, weight, pdf, r, pdf_s[r * sp], wi[r, 2])
+        x, y, z = cosine_point(u[r * su, 1], u[r * su, 2])
+        wi[r, 0], wi[r, 1], wi[r, 2] = x, y, z
+        cos_o = wo[r * so, 2]
+        _put_value(value, r, cos_o, z, kd)
+        finish_sample(value, weight, pdf, r, cosine_pdf(x, y, z) if cos_o > 0 else 0.0, z)
 
 
 @dataclass(frozen=True, eq=False)
@@ -88,11 +90,10 @@ class Lambert(BRDF):
 
     def sample(self, wo, u) -> Sample:
         lead, wo, u = sample_rows(wo, u)
-        wi_s = square_to_cosine_hemisphere(u[:, 1:3])
         kd = np.array(self.kd, dtype=np.float64, ndmin=1)
         m = math.prod(lead)
         wi, value, pdf, weight = np.empty((m, 3)), np.empty((m, len(kd))), np.empty(m), np.empty((m, len(kd)))
-        _sample_rows(wo, wi_s, self.pdf(wo, wi_s), kd, wi, value, pdf, weight)
+        _sample_rows(wo, u, kd, wi, value, pdf, weight)
         colour = lead + (3,) if self.is_rgb else lead
         return Sample(wi=wi.reshape(lead + (3,)), value=value.reshape(colour), pdf=pdf.reshape(lead),
                       weight=weight.reshape(colour), delta=np.zeros(lead, dtype=bool))

@@ -69,6 +69,7 @@ from numba.extending import get_cython_function_address
 
 from ..frames import _dot3, _half3, _reflect3, dot
 from ..jit import kernel
+from ..trig import cis_turns
 from ..validation import as_rows
 from .base import BRDF, Flags, Sample, finish_sample, param, sample_rows
 
@@ -253,12 +254,12 @@ def _ggx_sample_std(vx, vy, vz, u1, u2):
     """A visible normal of unit GGX seen from the unit upper direction v (Dupuy & Benyoub 2023)."""
     # A uniform point c on the spherical cap z > -vz of the unit sphere;
     # v + c is then a visible normal of the hemisphere (= unit GGX).
-    phi = 2.0 * np.pi * u1
+    cos_phi, sin_phi = cis_turns(u1)
     z = (1.0 - u2) * (1.0 + vz) - vz
     # sin² = (1 - z)(1 + z) with 1 - z = u (1 + vz) and 1 + z = (1 - u)(1 + vz) + (1 - vz):
     # sums of non-negative terms, so no cancellation at either end of the cap.
     sin_t = math.sqrt(u2 * (1.0 + vz) * ((1.0 - u2) * (1.0 + vz) + (1.0 - vz)))
-    return sin_t * math.cos(phi) + vx, sin_t * math.sin(phi) + vy, z + vz
+    return sin_t * cos_phi + vx, sin_t * sin_phi + vy, z + vz
 
 
 @kernel

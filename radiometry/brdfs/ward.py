@@ -48,6 +48,7 @@ import numpy as np
 
 from ..frames import _dot3, _half3, _reflect3
 from ..jit import kernel
+from ..trig import cis_turns
 from ..validation import as_rows
 from ..warps import cosine_pdf, square_to_cosine_hemisphere
 from .base import BRDF, Flags, Sample, finish_sample, mean_colour, param, sample_rows
@@ -139,9 +140,9 @@ def _sample_rows(wo, u, wi_d, kd, ks, ax, ay, variant, log_scale, p, wi, value, 
         ox, oy, oz = wo[r * so, 0], wo[r * so, 1], wo[r * so, 2]
         if p == 1.0 or (p > 0.0 and u[r * su, 0] < p):
             # Ward's half-vector sampling in slope form (module docstring).
-            psi = 2.0 * np.pi * u[r * su, 1]
+            cos_psi, sin_psi = cis_turns(u[r * su, 1])
             t = math.sqrt(-math.log1p(-u[r * su, 2]))
-            hx, hy = t * ax * math.cos(psi), t * ay * math.sin(psi)
+            hx, hy = t * ax * cos_psi, t * ay * sin_psi
             nh = math.sqrt(_dot3(hx, hy, 1.0, hx, hy, 1.0))
             hx, hy, hz = hx / nh, hy / nh, 1.0 / nh
             ix, iy, iz = _reflect3(ox, oy, oz, hx, hy, hz)
