@@ -1136,6 +1136,7 @@ def profile(scene, spp: int) -> dict:
     of the main phases and the top functions by own time.
     """
     from radiometry.rays import RayCaster
+    from radiometry.render import render
 
     fresh = replace(scene)
     caster = RayCaster([(o.vertices, o.faces) for o in fresh.objects], threads=1)
@@ -1144,12 +1145,11 @@ def profile(scene, spp: int) -> dict:
     caster._scene = _EmbreeShim(caster._scene)
     object.__setattr__(fresh, "_caster", caster)
     lab_render(fresh, 1, "mis", "independent", 0, threads=1)  # warm-up (lazy imports, caches)
-    t0 = time.perf_counter()
-    lab_render(fresh, spp, "mis", "independent", 0, threads=1)
-    plain = time.perf_counter() - t0
+    _, plain, _ = lab_render(fresh, spp, "mis", "independent", 0, threads=1)
+    settle()  # outside the profile: its sleep is not the render's time
     pr = cProfile.Profile()
     pr.enable()
-    lab_render(fresh, spp, "mis", "independent", 0, threads=1)
+    render(fresh, spp=spp, estimator="mis", sampler="independent", seed=0, progress=False, threads=1)
     pr.disable()
     st = pstats.Stats(pr)
     stats = st.stats
