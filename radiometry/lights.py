@@ -500,13 +500,22 @@ def _two_sided_lookup(dirs, up, radiance, density):
         C = 1 (grey) or 3 (RGB).
     density : (2,) float64
         Solid-angle density (1/sr) below and above.
+
+    Raises
+    ------
+    ValueError
+        For a NaN direction, which lies on neither side of the horizon (as
+        the environment map's lookup, :func:`_texel_of`).
     """
     n = dirs.shape[0]
     n_c = radiance.shape[1]
     L = np.empty((n, n_c))
     pdf = np.empty(n)
     for i in range(n):
-        k = _half(up, dirs[i, 0], dirs[i, 1], dirs[i, 2])
+        x, y, z = dirs[i, 0], dirs[i, 1], dirs[i, 2]
+        if x != x or y != y or z != z:
+            raise ValueError("dirs has a NaN direction, which lies on neither side of the horizon")
+        k = _half(up, x, y, z)
         _store(L, pdf, i, radiance[k], density[k])
     return L, pdf
 
@@ -802,6 +811,13 @@ class _TwoSided(HemisphericalLight):
     _halves: _Halves
 
     def eval_pdf(self, dirs):
+        """Radiance and density of the half each direction lies in (the horizon counts as above).
+
+        Raises
+        ------
+        ValueError
+            For a NaN direction (raised by the kernel).
+        """
         d, lead = _directions(dirs)
         h = self._halves
         L, pdf = _two_sided_lookup(d, h.up, h.radiance, h.density)

@@ -111,6 +111,15 @@ def test_sample_contract(light):
     assert wi0.shape == (0, 3) and pdf0.shape == (0,) and len(L0) == 0
 
 
+@pytest.mark.parametrize("light", _all_lights(), ids=lambda light: type(light).__name__)
+def test_a_nan_direction_is_an_error_not_a_radiance(light):
+    dirs = np.array([[0.0, 0.0, 1.0], [np.nan, 0.0, 1.0]])
+    for query in (light.eval, light.pdf, light.eval_pdf):
+        with pytest.raises(ValueError, match="NaN direction"):
+            query(dirs)
+    assert np.all(np.isfinite(light.eval(dirs[:1])))
+
+
 @pytest.mark.parametrize("light", _all_lights()[:-1], ids=lambda light: type(light).__name__)
 def test_pdf_integrates_to_one(light):
     # Midpoint rule on 0.3 deg cells: exact but for the cells cut by a tilted
