@@ -229,6 +229,11 @@ def _rgb(x, n: int) -> np.ndarray:
     return np.repeat(x[:, None], 3, axis=1) if x.ndim == 1 else x.reshape(n, 3)
 
 
+def _rgb_rows(x) -> np.ndarray:
+    """:func:`_rgb` of per-point values, their count taken from ``x``."""
+    return _rgb(x, len(x))
+
+
 def _colour(c, n: int) -> np.ndarray:
     """A constant colour, a float or (3,), broadcast to (N, 3)."""
     return np.broadcast_to(np.asarray(c, dtype=np.float64), (n, 3))
@@ -397,56 +402,127 @@ def _power_heuristic(pdf, other_pdf):
     return w
 
 
-def _hemisphere_term(scene, brdf, surf, wo_l, strategy, u, hemi, shadows, caster):
-    """One-sample estimate of the hemispherical integral per point, (N, 3)."""
+def _by_material(groups, n: int, fn):
+    """``fn(brdf, rows)`` per material, scattered into arrays over all N points.
+
+    Parameters
+    ----------
+    groups : list of (BRDF, rows)
+        Each material's rows: an index array, a slice, or None when one
+        material covers every point (``fn`` then gets None).
+    fn : callable
+        ``fn(brdf, rows) -> tuple of arrays`` over that material's points.
+
+    Returns
+    -------
+    tuple of arrays with leading length N.
+    """
+    if groups[0][1] is None:
+        return fn(groups[0][0], None)
+    parts = [(rows, fn(brdf, rows)) for brdf, rows in groups]
+    out = tuple(np.empty((n,) + a.shape[1:], dtype=a.dtype) for a in parts[0][1])
+    for rows, arrays in parts:
+        for full, a in zip(out, arrays):
+            full[rows] = a
+    return out
+
+
+def _take(a, rows):
+    """``a[rows]``; all of ``a`` for None."""
+    return a if rows is None else a[rows]
+
+
+def _hemisphere_term(surf, wo_l, groups, strategy, u, hemi, shadows, caster):
+    """One-sample estimate of the hemispherical integral per point, (N, 3).
+
+    All points share one strategy; only the BRDF calls split by material,
+    so the lights are sampled and looked up, and the shadow rays traced,
+    once for the whole batch.
+
+    Parameters
+    ----------
+    surf : Surface
+        N points.
+    wo_l : (N, 3) float
+        Local view directions.
+    groups : list of (BRDF, (M,) int or None)
+        The materials and their rows of ``surf`` (None: every row).
+    strategy : str
+        One of :data:`STRATEGIES` or ``"closed-form"``.
+    u : (N, HEMI_DIMS) float
+    """
     n = len(surf)
     if strategy == "closed-form":
-        rho = _rgb(brdf.albedo(wo_l), n)
+        (rho,) = _by_material(groups, n, lambda b, r: (_rgb_rows(b.albedo(_take(wo_l, r))),))
         return rho * hemi.eval(surf.frame.n)
     out = np.zeros((n, 3))
 
-    def visible(wi_w, mask):
+    def visible(*batches):
+        """``ok`` masks of ``(wi_w, mask)`` pairs: valid, above the geometric tangent plane, unshadowed."""
         # A direction below the geometric tangent plane enters the surface itself.
-        mask = mask & (dot(wi_w, surf.ng) > 0.0)
-        if shadows and mask.any():
-            idx = np.flatnonzero(mask)
-            mask = mask.copy()
-            # Unit directions and normals by construction: the caster's unchecked query.
-            mask[idx] = caster._visible_dirs(surf.p[idx], surf.ng[idx], wi_w[idx])
-        return mask
+        masks = [mask & (dot(wi_w, surf.ng) > 0.0) for wi_w, mask in batches]
+        if shadows:
+            rows = [np.flatnonzero(mask) for mask in masks]
+            if sum(len(r) for r in rows):
+                # One call for all batches; unit directions and normals by construction:
+                # the caster's unchecked query.
+                every = np.concatenate(rows)
+                clear = caster._visible_dirs(surf.p[every], surf.ng[every],
+                                             np.concatenate([wi_w[r] for (wi_w, _), r in zip(batches, rows)]))
+                start = 0
+                for mask, r in zip(masks, rows):
+                    mask[r] = clear[start:start + len(r)]
+                    start += len(r)
+        return masks
+
+    def brdf_eval(wi_l):
+        return _by_material(groups, n, lambda b, r: (_rgb_rows(b.eval(_take(wo_l, r), _take(wi_l, r))),))[0]
 
     if strategy in ("uniform", "cosine"):
         warp = square_to_uniform_hemisphere if strategy == "uniform" else square_to_cosine_hemisphere
         wi_l = warp(u[:, 0:2])
         pdf = np.full(n, _INV_2PI) if strategy == "uniform" else square_to_cosine_hemisphere_pdf(wi_l)
         wi_w = surf.frame.to_world(wi_l)
-        ok = visible(wi_w, (pdf > 0) & (wi_l[:, 2] > 0))
+        (ok,) = visible((wi_w, (pdf > 0) & (wi_l[:, 2] > 0)))
         scale = wi_l[:, 2] / np.where(pdf > 0, pdf, 1.0)
-        _accumulate(out, _rgb(brdf.eval(wo_l, wi_l), n), hemi.eval(wi_w), scale, ok)
+        _accumulate(out, brdf_eval(wi_l), hemi.eval(wi_w), scale, ok)
         return out
 
+    batches = []
     if strategy in ("brdf", "mis"):
-        s = brdf.sample(wo_l, u[:, _BRDF_U])
-        wi_w = surf.frame.to_world(s.wi)
-        ok = visible(wi_w, s.pdf > 0)
+        s_wi, s_weight, s_pdf, s_delta = _by_material(
+            groups, n, lambda b, r: _sample_arrays(b.sample(_take(wo_l, r), _take(u, r)[:, _BRDF_U])))
+        s_wi_w = surf.frame.to_world(s_wi)
+        batches.append((s_wi_w, s_pdf > 0))
+    if strategy in ("light", "mis"):
+        l_wi_w, l_li, l_pdf = hemi.sample(surf.p, u[:, _LIGHT_U])
+        l_wi = surf.frame.to_local(l_wi_w)  # once: the MIS weight below needs it too
+        cos_i = l_wi[:, 2]
+        batches.append((l_wi_w, (l_pdf > 0) & (cos_i > 0)))
+    oks = visible(*batches)
+
+    if strategy in ("brdf", "mis"):
         # The lights are looked up at every row (cheaper than gathering the
         # visible ones); an invalid sample's direction need not be a unit vector.
-        wi_w = np.where((s.pdf > 0)[:, None], wi_w, surf.ng)
-        li, light_pdf = hemi.eval_pdf(wi_w)
+        s_wi_w = np.where((s_pdf > 0)[:, None], s_wi_w, surf.ng)
+        li, light_pdf = hemi.eval_pdf(s_wi_w)
         # A delta sample is one light sampling cannot produce: it keeps its full weight.
-        scale = np.where(s.delta, 1.0, _power_heuristic(s.pdf, light_pdf)) if strategy == "mis" else np.ones(n)
-        _accumulate(out, _rgb(s.weight, n), li, scale, ok)
+        scale = np.where(s_delta, 1.0, _power_heuristic(s_pdf, light_pdf)) if strategy == "mis" else np.ones(n)
+        _accumulate(out, s_weight, li, scale, oks[0])
 
     if strategy in ("light", "mis"):
-        wi_w, li, pdf = hemi.sample(surf.p, u[:, _LIGHT_U])
-        wi_l = surf.frame.to_local(wi_w)  # once: the MIS weight below needs it too
-        cos_i = wi_l[:, 2]
-        ok = visible(wi_w, (pdf > 0) & (cos_i > 0))
-        scale = cos_i / np.where(pdf > 0, pdf, 1.0)
+        scale = cos_i / np.where(l_pdf > 0, l_pdf, 1.0)
         if strategy == "mis":
-            scale = scale * _power_heuristic(pdf, brdf.pdf(wo_l, wi_l))
-        _accumulate(out, _rgb(brdf.eval(wo_l, wi_l), n), li, scale, ok)
+            (brdf_pdf,) = _by_material(groups, n, lambda b, r: (b.pdf(_take(wo_l, r), _take(l_wi, r)),))
+            scale = scale * _power_heuristic(l_pdf, brdf_pdf)
+        _accumulate(out, brdf_eval(l_wi), l_li, scale, oks[-1])
     return out
+
+
+def _sample_arrays(s):
+    """A :class:`~radiometry.brdfs.Sample` as ``(wi (N, 3), weight (N, 3), pdf (N,), delta (N,))``."""
+    n = len(s.pdf)
+    return s.wi, _rgb(s.weight, n), s.pdf, np.broadcast_to(s.delta, (n,))
 
 
 def _discrete_term(scene, materials, surf, wo_l, groups, shadows, caster, out) -> None:
@@ -559,14 +635,26 @@ def shade(scene, surf: Surface, u: np.ndarray | None, *, plans: dict, materials=
     wo_l = surf.frame.to_local(surf.wo)
     _discrete_term(scene, materials, surf, wo_l, groups, shadows, caster, out)
     for m, idx in groups:
-        mat = materials[m]
         rows = slice(None) if idx is None else idx
         k = n if idx is None else len(idx)
         for amb in scene.ambient_lights:
-            out[rows] += _colour(mat.ka, k) * _colour(amb.intensity, k)
+            out[rows] += _colour(materials[m].ka, k) * _colour(amb.intensity, k)
+    # The materials that share a strategy are estimated together.
+    families = {}
+    for m, idx in groups:
         strategy = plans[m].strategy
         if strategy != "none":
-            sub = surf if idx is None else surf.subset(idx)
-            out[rows] += _hemisphere_term(scene, mat.brdf, sub, wo_l[rows], "brdf" if strategy == "delta" else strategy,
-                                          u if u is None or idx is None else u[idx], hemi, shadows, caster)
+            families.setdefault("brdf" if strategy == "delta" else strategy, []).append((m, idx))
+    for strategy, members in families.items():
+        if len(members) == len(groups):  # every point
+            sub, sub_wo, sub_u, rows = surf, wo_l, u, slice(None)
+            local = [(materials[m].brdf, idx) for m, idx in members]
+        else:
+            # The family's points, material after material: each is a slice of the subset.
+            rows = np.concatenate([idx for _, idx in members])
+            sub, sub_wo, sub_u = surf.subset(rows), wo_l[rows], None if u is None else u[rows]
+            bounds = np.cumsum([0] + [len(idx) for _, idx in members])
+            local = [(materials[m].brdf, slice(lo, hi) if len(members) > 1 else None)
+                     for (m, _), lo, hi in zip(members, bounds, bounds[1:])]
+        out[rows] += _hemisphere_term(sub, sub_wo, local, strategy, sub_u, hemi, shadows, caster)
     return out

@@ -2,8 +2,9 @@
 
 Every term is computed per point, so how points are batched together must
 not change a single bit: the discrete lights run over the whole batch at
-once (one shadow-ray batch per light) while the hemisphere term runs per
-material, and both must agree with a batch that holds one material only.
+once (one shadow-ray batch per light), the hemisphere term over every
+material that shares a strategy, and both must agree with a batch that
+holds one material only.
 """
 
 from pathlib import Path
@@ -45,8 +46,9 @@ def _scene(hemispherical: bool):
     return parse_scene(doc, base_dir=HERE)
 
 
+@pytest.mark.parametrize("estimator", ["mis", "auto"])
 @pytest.mark.parametrize("hemispherical", [False, True], ids=["delta-lights", "with-sky"])
-def test_a_mixed_batch_equals_each_material_alone(hemispherical):
+def test_a_mixed_batch_equals_each_material_alone(hemispherical, estimator):
     scene = _scene(hemispherical)
     cam = scene.camera
     py, px = np.divmod(np.arange(cam.width * cam.height), cam.width)
@@ -55,7 +57,10 @@ def test_a_mixed_batch_equals_each_material_alone(hemispherical):
     surf = Geometry.from_scene(scene).hit_surface(hits, cam.position, "phong", np.flatnonzero(hits.hit))
     present = np.unique(surf.material)
     assert len(present) == 3, "the camera must see all three materials"
-    plans = plans_for(scene, "mis")
+    plans = plans_for(scene, estimator)
+    if hemispherical and estimator == "auto":
+        # Materials of different strategies: the batch splits into families.
+        assert len({p.strategy for p in plans.values()}) == 3
     u = np.random.default_rng(7).random((len(surf), HEMI_DIMS)) if hemispherical else None
 
     mixed = shade(scene, surf, u, plans=plans)
