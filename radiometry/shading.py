@@ -118,22 +118,36 @@ class Geometry:
         ----------
         hits : Hits
             From ``scene.caster().intersect`` on the scene these tables were
-            built from (the indices are trusted, not checked).
+            built from.
         eye : (3,) float
             The camera position: ``wo`` points from each hit toward it.
         mode : {'phong', 'exact'}
         idx : (M,) int, optional
             The rows of ``hits`` to shade, all of them hits (default: every row).
+
+        Raises
+        ------
+        ValueError
+            If ``idx`` leaves the hits, or a row is a miss or names no face
+            of these tables.
         """
         idx = np.arange(len(hits.t)) if idx is None else np.ascontiguousarray(idx, dtype=np.int64)
         m = len(idx)
         p, ng, ns, tangent, wo = (np.empty((m, 3)) for _ in range(5))
         face, material = np.empty(m, dtype=np.int64), np.empty(m, dtype=np.int64)
-        _hit_rows(idx, np.ascontiguousarray(hits.geom, dtype=np.int64), np.ascontiguousarray(hits.prim, dtype=np.int64),
-                  np.ascontiguousarray(hits.u, dtype=np.float64), np.ascontiguousarray(hits.v, dtype=np.float64),
-                  np.ascontiguousarray(hits.ng, dtype=np.float64), self.face_offset, self.faces, self.vertices,
-                  self.normals, self.tangents, self.face_object, self.material, np.asarray(eye, dtype=np.float64),
-                  p, ng, ns, tangent, wo, face, material)
+        geom, prim = np.ascontiguousarray(hits.geom, dtype=np.int64), np.ascontiguousarray(hits.prim, dtype=np.int64)
+        count = len(geom)
+        if geom.shape != (count,) or any(np.shape(a) != (count,) for a in (prim, hits.u, hits.v)) \
+                or np.shape(hits.ng) != (count, 3):
+            raise ValueError("hits: geom, prim, u and v must have shape (N,) and ng (N, 3), with one N")
+        if m and not (0 <= idx.min() and idx.max() < count):
+            raise ValueError(f"idx must index the {count} hits, got values in [{idx.min()}, {idx.max()}]")
+        if not _hit_rows(idx, geom, prim, np.ascontiguousarray(hits.u, dtype=np.float64),
+                         np.ascontiguousarray(hits.v, dtype=np.float64), np.ascontiguousarray(hits.ng, dtype=np.float64),
+                         self.face_offset, self.faces, self.vertices, self.normals, self.tangents, self.face_object,
+                         self.material, np.asarray(eye, dtype=np.float64), p, ng, ns, tangent, wo, face, material):
+            raise ValueError("hit_surface: some rows are misses or name no face of this scene's meshes "
+                             "(pass the rows where hits.hit is True, from this scene's caster)")
         if mode == "exact":
             obj = self.face_object[face]
             for k, sph in enumerate(self.spheres):
@@ -200,10 +214,23 @@ def _hit_rows(idx, geom, prim, bu, bv, hit_ng, face_offset, faces, vertices, nor
         direction toward ``eye``.
     face, material : (M,) int64
         Out: global face and material index.
+
+    Returns
+    -------
+    bool
+        False (outputs unfinished) at the first row that is a miss or names
+        no face of the tables.
     """
+    objects = face_offset.shape[0]
     for j in range(idx.shape[0]):
         i = idx[j]
-        f = face_offset[geom[i]] + prim[i]
+        g = geom[i]
+        if g < 0 or g >= objects:
+            return False
+        f = face_offset[g] + prim[i]
+        last = face_offset[g + 1] if g + 1 < objects else faces.shape[0]
+        if prim[i] < 0 or f >= last:
+            return False
         face[j] = f
         material[j] = object_material[face_object[f]]
         a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
@@ -222,3 +249,4 @@ def _hit_rows(idx, geom, prim, bu, bv, hit_ng, face_offset, faces, vertices, nor
         length = length if length > 0.0 else 1.0
         for k in range(3):
             wo[j, k] = wo[j, k] / length
+    return True

@@ -50,3 +50,40 @@ def test_make_surface_refuses_mismatched_rows(which):
     args[which] = args[which][:3]
     with pytest.raises(ValueError, match=rf"{which} must have shape \(5, 3\) or \(3,\)"):
         make_surface(p, args["ng"], args["ns"], args["tangent"], args["wo"], np.zeros(5, int))
+
+
+def _sphere_hits():
+    from pathlib import Path
+
+    from radiometry.scene import parse_scene
+    from radiometry.shading import Geometry
+
+    scene = parse_scene({"materials": {"m": {"brdf": "lambert"}}, "objects": [{"mesh": "sphere", "material": "m"}]},
+                        base_dir=Path(__file__).parent)
+    o = np.tile([0.0, 0.0, 4.0], (3, 1))
+    d = np.array([[0.0, 0.0, -1.0], [0.1, 0.0, -1.0], [0.0, 1.0, 0.0]])  # the last one misses
+    return Geometry.from_scene(scene), scene.caster().intersect(o, d)
+
+
+def test_hit_surface_takes_hit_rows():
+    geom, hits = _sphere_hits()
+    surf = geom.hit_surface(hits, [0.0, 0.0, 4.0], "phong", [0, 1])
+    np.testing.assert_allclose(np.linalg.norm(surf.p, axis=1), 1.0, atol=0.02)  # on the icosphere
+    np.testing.assert_allclose(np.linalg.norm(surf.wo, axis=1), 1.0, rtol=1e-15)
+
+
+@pytest.mark.parametrize("idx, match", [([0, 2], "misses"), ([0, 3], "must index"), ([-1], "must index")])
+def test_hit_surface_refuses_misses_and_foreign_rows(idx, match):
+    geom, hits = _sphere_hits()
+    with pytest.raises(ValueError, match=match):
+        geom.hit_surface(hits, [0.0, 0.0, 4.0], "phong", idx)
+
+
+def test_hit_surface_refuses_indices_of_another_scene():
+    from dataclasses import replace
+
+    geom, hits = _sphere_hits()
+    with pytest.raises(ValueError, match="no face"):
+        geom.hit_surface(replace(hits, prim=hits.prim + 10**6), [0.0, 0.0, 4.0], "phong", [0])
+    with pytest.raises(ValueError, match="shape"):
+        geom.hit_surface(replace(hits, u=hits.u[:2]), [0.0, 0.0, 4.0], "phong", [0])
