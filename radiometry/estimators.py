@@ -185,13 +185,33 @@ def _rows3(name: str, a, n: int) -> np.ndarray:
 class HemisphereSum:
     """The hemispherical lights of a scene as one radiance function.
 
-    Sampling picks one light uniformly (``u[..., 0]``) and that light's
-    direction with ``u[..., 1:3]``; the pdf is the mixture of the lights'
-    pdfs, so it is exact for the sum.
+    Sampling picks one light with probability proportional to its power
+    (``u[..., 0]``; uniformly when all are black) and that light's direction
+    with ``u[..., 1:3]``; the pdf is the mixture of the lights' pdfs with
+    the same weights, so it is exact for the sum. Weighting by power makes
+    the mixture follow the summed radiance as each light's own sampler
+    follows its own: a dim dome beside a bright map takes its share of the
+    samples, not half of them.
+
+    Attributes
+    ----------
+    weights : (K,) float
+        The probability of choosing each light.
+
+    References
+    ----------
+    Pharr, Jakob, Humphreys (2023), PBRT 4th ed., 12.6 (light sampling by power).
     """
 
     def __init__(self, lights):
         self.lights = tuple(lights)
+        power = np.array([light.power for light in self.lights], dtype=np.float64)
+        total = float(power.sum())
+        self.weights = power / total if total > 0 else np.full(len(power), 1.0 / max(len(power), 1))
+        # Choice by the first cdf value above u; a black light's interval is empty.
+        self._cdf = np.cumsum(self.weights)
+        if len(power):
+            self._cdf[-1] = 1.0
 
     def __bool__(self) -> bool:
         return bool(self.lights)
@@ -204,7 +224,9 @@ class HemisphereSum:
         """Radiance ``(N, 3)`` and the mixture's density ``(N,)`` at ``dirs``, one lookup per light."""
         pairs = [light.eval_pdf(dirs) for light in self.lights]
         radiance = sum(_rgb(li, len(dirs)) for li, _ in pairs)
-        return radiance, sum(pdf for _, pdf in pairs) / len(self.lights)
+        if len(pairs) == 1:
+            return radiance, pairs[0][1]
+        return radiance, sum(w * pdf for w, (_, pdf) in zip(self.weights, pairs))
 
     def sample(self, points: np.ndarray, u: np.ndarray):
         """``(wi (N, 3), L (N, 3), pdf (N,))`` of the mixture."""
@@ -214,7 +236,7 @@ class HemisphereSum:
             wi, li, pdf = self.lights[0].sample(points, u[:, 1:3])
             return wi, _rgb(li, len(wi)), pdf
         else:
-            choice = np.minimum((u[:, 0] * k).astype(np.int64), k - 1)
+            choice = np.minimum(np.searchsorted(self._cdf, u[:, 0], side="right"), k - 1)
             wi = np.empty_like(points)
             for j, light in enumerate(self.lights):
                 sel = choice == j

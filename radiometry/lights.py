@@ -716,6 +716,15 @@ class HemisphericalLight(Light):
         """Solid-angle density (1/sr) of :meth:`sample` at world directions ``dirs`` (N, 3): (N,)."""
         return self.eval_pdf(dirs)[1]
 
+    @property
+    @abc.abstractmethod
+    def power(self) -> float:
+        """∫ Y(L(ω)) dω over the sphere (luminance-weighted radiance times sr, W/m²).
+
+        What a mixture of lights weights each one's sampler by
+        (:class:`radiometry.estimators.HemisphereSum`).
+        """
+
     @abc.abstractmethod
     def eval_pdf(self, dirs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`eval` and :meth:`pdf` at world directions ``dirs`` (N, 3), from one lookup.
@@ -809,6 +818,11 @@ class _TwoSided(HemisphericalLight):
     """
 
     _halves: _Halves
+
+    @property
+    def power(self) -> float:
+        """2π (Y(below) + Y(above)): each half is 2π sr."""
+        return 2.0 * np.pi * sum(float(r[0]) if len(r) == 1 else float(luminance(r)) for r in self._halves.radiance)
 
     def eval_pdf(self, dirs):
         """Radiance and density of the half each direction lies in (the horizon counts as above).
@@ -1043,6 +1057,11 @@ class EnvMapLight(HemisphericalLight):
                 f"up={self.up.tolist()}, rotation={self.rotation:g})")
 
     # -- properties the estimators plan with ----------------------------------
+    @property
+    def power(self) -> float:
+        """Σ Y(texel) ΔΩ(texel) over the map."""
+        return self._power
+
     @property
     def peak_ratio(self) -> float:
         """Peak luminance over the solid-angle mean luminance (>= 1)."""

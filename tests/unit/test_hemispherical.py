@@ -28,8 +28,8 @@ from radiometry.lights import (
 from radiometry.scene import SceneError, load_scene, parse_scene
 
 SCENES = Path(__file__).resolve().parents[2] / "experiments" / "scenes"
-# Ten chi-square tests of light samplers below, family-wise significance 0.01.
-N_CHI2 = 10
+# Eleven chi-square tests of light samplers below, family-wise significance 0.01.
+N_CHI2 = 11
 ALPHA = 0.01
 Y709 = np.array([0.2126, 0.7152, 0.0722])
 
@@ -433,6 +433,54 @@ def test_chi2_envmap_on_a_texel_aligned_grid(tmp_path):
     _chi2(EnvMapLight(_banded_map(rng)), tmp_path, "envmap")
     _chi2(EnvMapLight(_banded_map(rng), rotation=27.0), tmp_path, "envmap-rotated")
     _chi2(EnvMapLight(_banded_map(rng), up=(0, 1, 1), rotation=-45.0), tmp_path, "envmap-tilted", up=(0, 1, 1))
+
+
+def test_power_against_closed_forms():
+    assert DomeLight(0.5).power == pytest.approx(0.5 * 4 * np.pi, rel=1e-15)
+    assert DomeLight(0.5, upper_only=True).power == pytest.approx(0.5 * 2 * np.pi, rel=1e-15)
+    sky, ground = np.array([0.3, 0.5, 1.0]), 0.1
+    assert SkyLight(sky, ground).power == pytest.approx(2 * np.pi * (sky @ Y709 + ground), rel=1e-12)
+    # A constant map: its texels' solid angles sum to 4π.
+    assert EnvMapLight(np.full((8, 16, 3), [0.2, 0.4, 0.6])).power == pytest.approx(
+        4 * np.pi * (np.array([0.2, 0.4, 0.6]) @ Y709), rel=1e-12)
+
+
+def _mixture():
+    return HemisphereSum([DomeLight(0.05), EnvMapLight(_banded_map(np.random.default_rng(5))),
+                          SkyLight(0.0, 0.0), DomeLight(0.3, up=(0, 1, -1), upper_only=True)])
+
+
+def test_mixture_weights_lights_by_power_and_never_draws_a_black_one():
+    hemi = _mixture()
+    power = np.array([light.power for light in hemi.lights])
+    np.testing.assert_allclose(hemi.weights, power / power.sum(), rtol=1e-15)
+    assert hemi.weights[2] == 0.0 and hemi.weights[1] > hemi.weights[0]
+    u = np.random.default_rng(1).random((40_000, 3))
+    wi, L, pdf = hemi.sample(np.zeros((len(u), 3)), u)
+    assert np.all(pdf > 0) and np.all(np.isfinite(L))
+    radiance, density = hemi.eval_pdf(wi)
+    np.testing.assert_array_equal(L, radiance)
+    np.testing.assert_array_equal(pdf, density)
+    # All black: a uniform choice (any direction has radiance 0 then).
+    np.testing.assert_array_equal(HemisphereSum([SkyLight(0.0, 0.0), DomeLight(0.0)]).weights, [0.5, 0.5])
+
+
+def test_chi2_mixture_of_lights(tmp_path):
+    hemi = _mixture()
+
+    def sample(x):
+        wi, _, pdf = hemi.sample(np.zeros((len(x), 3)), x)
+        return wi, pdf > 0
+
+    def pdf(d):
+        return hemi.eval_pdf(d)[1]
+
+    # The map's bands and the tilted dome's horizon are not cell edges here:
+    # finer Gauss-Legendre rules keep the expected counts accurate.
+    res = chi2_directions(sample, pdf, dims=3, alpha=ALPHA, n_tests=N_CHI2, seed=zlib.crc32(b"mixture"),
+                          order=12, figure_path=tmp_path / "mixture.png", title="mixture")
+    assert res.passed, f"mixture: {res.reason} (figure: {res.figure})"
+    assert res.mass == pytest.approx(1.0, abs=1e-6)
 
 
 def test_chi2_sun_sky_per_texel():
