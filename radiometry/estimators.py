@@ -454,6 +454,11 @@ def _take(a, rows):
     return a if rows is None else a[rows]
 
 
+def _eval_by_material(groups, wo_l, wi_l) -> np.ndarray:
+    """f_r (N, 3) of local direction pairs, each point by its material's BRDF (groups as :func:`_by_material`)."""
+    return _by_material(groups, len(wo_l), lambda b, r: (_rgb_rows(b.eval(_take(wo_l, r), _take(wi_l, r))),))[0]
+
+
 def _hemisphere_term(surf, wo_l, groups, strategy, u, hemi, shadows, caster):
     """One-sample estimate of the hemispherical integral per point, (N, 3).
 
@@ -467,8 +472,8 @@ def _hemisphere_term(surf, wo_l, groups, strategy, u, hemi, shadows, caster):
         N points.
     wo_l : (N, 3) float
         Local view directions.
-    groups : list of (BRDF, (M,) int or None)
-        The materials and their rows of ``surf`` (None: every row).
+    groups : list of (BRDF, rows)
+        The materials and their rows of ``surf``, as :func:`_by_material`.
     strategy : str
         One of :data:`STRATEGIES` or ``"closed-form"``.
     u : (N, HEMI_DIMS) float
@@ -497,9 +502,6 @@ def _hemisphere_term(surf, wo_l, groups, strategy, u, hemi, shadows, caster):
                     start += len(r)
         return masks
 
-    def brdf_eval(wi_l):
-        return _by_material(groups, n, lambda b, r: (_rgb_rows(b.eval(_take(wo_l, r), _take(wi_l, r))),))[0]
-
     if strategy in ("uniform", "cosine"):
         warp = square_to_uniform_hemisphere if strategy == "uniform" else square_to_cosine_hemisphere
         wi_l = warp(u[:, 0:2])
@@ -507,7 +509,7 @@ def _hemisphere_term(surf, wo_l, groups, strategy, u, hemi, shadows, caster):
         wi_w = surf.frame.to_world(wi_l)
         (ok,) = visible((wi_w, (pdf > 0) & (wi_l[:, 2] > 0)))
         scale = wi_l[:, 2] / np.where(pdf > 0, pdf, 1.0)
-        _accumulate(out, brdf_eval(wi_l), hemi.eval(wi_w), scale, ok)
+        _accumulate(out, _eval_by_material(groups, wo_l, wi_l), hemi.eval(wi_w), scale, ok)
         return out
 
     batches = []
@@ -537,7 +539,7 @@ def _hemisphere_term(surf, wo_l, groups, strategy, u, hemi, shadows, caster):
         if strategy == "mis":
             (brdf_pdf,) = _by_material(groups, n, lambda b, r: (b.pdf(_take(wo_l, r), _take(l_wi, r)),))
             scale = scale * _power_heuristic(l_pdf, brdf_pdf)
-        _accumulate(out, brdf_eval(l_wi), l_li, scale, oks[-1])
+        _accumulate(out, _eval_by_material(groups, wo_l, l_wi), l_li, scale, oks[-1])
     return out
 
 
@@ -565,25 +567,19 @@ def _discrete_term(scene, materials, surf, wo_l, groups, shadows, caster, out) -
     if not scene.discrete_lights or all(delta):
         return
     n = len(surf)
-    skip = None  # rows of delta materials: no shadow rays for them
+    skip = None  # rows of delta materials (whose eval is 0): no shadow rays for them
     if any(delta):
         skip = np.zeros(n, dtype=bool)
         for (_, idx), d in zip(groups, delta):
             if d:
                 skip[idx] = True
-    groups = [g for g, d in zip(groups, delta) if not d]
+    brdfs = [(materials[m].brdf, idx) for m, idx in groups]
     for light in scene.discrete_lights:
         inc = light.incident(surf.p)
         e = _rgb(inc.irradiance, n)
         wi_l = surf.frame.to_local(inc.wi)
         cos_i = wi_l[:, 2]
-        f = np.zeros((n, 3))
-        for m, idx in groups:
-            brdf = materials[m].brdf
-            if idx is None:
-                f = _rgb(brdf.eval(wo_l, wi_l), n)
-            else:
-                f[idx] = _rgb(brdf.eval(wo_l[idx], wi_l[idx]), len(idx))
+        f = _eval_by_material(brdfs, wo_l, wi_l)
         reach = _lit(inc.wi, surf.ng, e, cos_i)
         if skip is not None:
             reach &= ~skip
