@@ -50,7 +50,7 @@ from ..frames import _dot3, _half3, _reflect3
 from ..jit import kernel
 from ..trig import cis_turns
 from ..validation import as_rows
-from ..warps import cosine_pdf, square_to_cosine_hemisphere
+from ..warps import cosine_pdf, cosine_point
 from .base import BRDF, Flags, Sample, finish_sample, mean_colour, param, sample_rows
 from .microfacet import _scaled_tan2
 
@@ -126,13 +126,12 @@ def _pdf_rows(wo, wi, ax, ay, variant, log_scale, p, out):
 
 
 @kernel
-def _sample_rows(wo, u, wi_d, kd, ks, ax, ay, variant, log_scale, p, wi, value, pdf, weight):
+def _sample_rows(wo, u, kd, ks, ax, ay, variant, log_scale, p, wi, value, pdf, weight):
     """Mixture samples of rows ``wo`` (M or 1, 3) driven by ``u`` (M or 1, >= 3).
 
-    ``wi_d`` (as many rows as ``u``, 3) are the diffuse lobe's directions,
-    read only where that lobe is chosen. Writes wi (M, 3), value and weight
-    (M, len(kd)) and pdf (M,), with the semantics of
-    :func:`radiometry.brdfs.base.make_sample`.
+    The diffuse lobe draws cosine-weighted directions from ``u[:, 1:3]``
+    where it is chosen. Writes wi (M, 3), value and weight (M, len(kd)) and
+    pdf (M,), with the semantics of :func:`radiometry.brdfs.base.make_sample`.
     """
     so = 1 if wo.shape[0] > 1 else 0
     su = 1 if u.shape[0] > 1 else 0
@@ -147,7 +146,7 @@ def _sample_rows(wo, u, wi_d, kd, ks, ax, ay, variant, log_scale, p, wi, value, 
             hx, hy, hz = hx / nh, hy / nh, 1.0 / nh
             ix, iy, iz = _reflect3(ox, oy, oz, hx, hy, hz)
         else:
-            ix, iy, iz = wi_d[r * su, 0], wi_d[r * su, 1], wi_d[r * su, 2]
+            ix, iy, iz = cosine_point(u[r * su, 1], u[r * su, 2])
         wi[r, 0], wi[r, 1], wi[r, 2] = ix, iy, iz
         diffuse, lobe, q = _terms(ox, oy, oz, ix, iy, iz, ax, ay, variant, log_scale, p, True)
         for k in range(kd.shape[0]):
@@ -246,11 +245,9 @@ class Ward(BRDF):
         lead, wo, u = sample_rows(wo, u)
         p = self._p_specular
         kd, ks, *rest = self._args()
-        # The diffuse lobe's directions come from the warp module; never read when p = 1.
-        wi_d = square_to_cosine_hemisphere(u[:, 1:3]) if p < 1.0 else np.empty((0, 3))
         m = math.prod(lead)
         wi, value, pdf, weight = np.empty((m, 3)), np.empty((m, len(kd))), np.empty(m), np.empty((m, len(kd)))
-        _sample_rows(wo, u, wi_d, kd, ks, *rest, p, wi, value, pdf, weight)
+        _sample_rows(wo, u, kd, ks, *rest, p, wi, value, pdf, weight)
         colour = lead + (3,) if self.is_rgb else lead
         return Sample(wi=wi.reshape(lead + (3,)), value=value.reshape(colour), pdf=pdf.reshape(lead),
                       weight=weight.reshape(colour), delta=np.zeros(lead, dtype=bool))
