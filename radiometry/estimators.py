@@ -624,7 +624,8 @@ def shade(scene, surf: Surface, u: np.ndarray | None, *, plans: dict, materials=
     surf : Surface
         N shading points.
     u : (N, HEMI_DIMS) float or None
-        One hemisphere sample per point (None when no hemispherical light).
+        One hemisphere sample per point (None when no plan draws one: no
+        hemispherical light, or closed forms only).
     plans : dict int -> Plan
         The strategy per material index (see :func:`plan`).
     materials : sequence of Material, optional
