@@ -1073,7 +1073,7 @@ def _category(filename: str, name: str) -> str | None:
     if mod.startswith("brdfs/"):
         return "BRDF (brdfs/)"
     return {
-        "rays.py": "ray layer glue (rays.py)",
+        "rays.py": "ray casting: Embree and its float64 glue (rays.py)",
         "frames.py": "frames (frames.py)",
         "lights.py": "lights (lights.py)",
         "distributions.py": "lights (lights.py)",
@@ -1110,20 +1110,6 @@ _PHASES = {
 }
 
 
-class _EmbreeShim:
-    """Forwards ``run`` to an embreex scene through a Python frame the profiler sees."""
-
-    def __init__(self, scene):
-        self._inner = scene
-
-    def run(self, *args, **kwargs):
-        return _embree_run(self._inner, *args, **kwargs)
-
-
-def _embree_run(scene, *args, **kwargs):
-    return scene.run(*args, **kwargs)
-
-
 def profile(scene, spp: int) -> dict:
     """cProfile of one lab render (MIS, independent) on one thread (tiles and rays).
 
@@ -1131,8 +1117,9 @@ def profile(scene, spp: int) -> dict:
 
     Time is attributed to the lab module whose code runs it: a function
     outside the lab (numpy's Python wrappers, scipy) passes its own time up
-    to its lab callers in proportion to their calls' cumulative time;
-    Embree's ``run`` is its own category. Also returns the cumulative time
+    to its lab callers in proportion to their calls' cumulative time.
+    Embree traces inside the compiled kernels of :mod:`radiometry.rays`, so
+    its time is that module's. Also returns the cumulative time
     of the main phases and the top functions by own time.
     """
     from radiometry.rays import RayCaster
@@ -1140,9 +1127,6 @@ def profile(scene, spp: int) -> dict:
 
     fresh = replace(scene)
     caster = RayCaster([(o.vertices, o.faces) for o in fresh.objects], threads=1)
-    # embreex's run() is a Cython function cProfile does not see; a Python
-    # shim makes its time a profile entry of its own.
-    caster._scene = _EmbreeShim(caster._scene)
     object.__setattr__(fresh, "_caster", caster)
     lab_render(fresh, 1, "mis", "independent", 0, threads=1)  # warm-up (lazy imports, caches)
     _, plain, _ = lab_render(fresh, spp, "mis", "independent", 0, threads=1)
@@ -1160,9 +1144,7 @@ def profile(scene, spp: int) -> dict:
             return memo[func]
         filename, _, name = func
         cat = _category(filename, name)
-        if name == "_embree_run" or "EmbreeScene" in name:
-            res = {"Embree traversal (embreex run)": 1.0}
-        elif cat is not None:
+        if cat is not None:
             res = {cat: 1.0}
         elif depth > 30:
             res = {"outside the lab": 1.0}
@@ -1180,16 +1162,14 @@ def profile(scene, spp: int) -> dict:
         memo[func] = res
         return res
 
-    by_module, numpy_time, embree = {}, 0.0, 0.0
+    by_module, numpy_time = {}, 0.0
     top = []
     for func, (cc, nc, tt, ct, callers) in stats.items():
         filename, line, name = func
         own = owner(func)
         for k, v in own.items():
             by_module[k] = by_module.get(k, 0.0) + tt * v
-        if name in ("_embree_run", "run") and ("bench.py" in filename or "EmbreeScene" in name):
-            embree += tt
-        elif _category(filename, name) is None and not filename.endswith("bench.py"):
+        if _category(filename, name) is None and not filename.endswith("bench.py"):
             numpy_time += tt
         top.append((tt, f"{Path(filename).name}:{line}({name})" if filename != "~" else name, nc))
     total = sum(v[2] for v in stats.values())
@@ -1210,9 +1190,8 @@ def profile(scene, spp: int) -> dict:
         "seconds_unprofiled": plain,
         "seconds_profiled": total,
         "by_module_seconds": dict(sorted(by_module.items(), key=lambda kv: -kv[1])),
-        "embree_seconds": embree,
         "outside_lab_seconds": numpy_time,
-        "lab_self_seconds": total - embree - numpy_time,
+        "lab_self_seconds": total - numpy_time,
         "phases_cumulative_seconds": phases,
         "top_functions": [{"seconds": t, "function": f, "calls": n} for t, f, n in top[:15]],
     }

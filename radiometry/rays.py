@@ -14,22 +14,22 @@ of Wächter and Binder (2019), and :meth:`RayCaster.visible` also stops a
 segment short of its target, by that bound plus a relative epsilon, so a
 target lying on a surface counts as visible.
 
-Batches larger than ``chunk`` rays are split into chunks, which bounds the
-temporary memory, and the chunks are spread over a thread pool. Each chunk
-makes three steps: a compiled kernel (:mod:`radiometry.jit`) validates the
-float64 rays and turns them into float32 rays of the unit scene in one
-pass, Embree traces them, and a second kernel turns Embree's float32
-results into the float64 outputs. embreex 4.4 and the kernels release the
-GIL, so all three steps run in parallel threads. Rays are independent, so
-results are bit-identical for every thread count and chunk size.
+Embree is called through its C API (:mod:`radiometry.embree`, on the
+library embreex ships): one compiled kernel (:mod:`radiometry.jit`) per
+query validates each float64 ray, turns it into a float32 ray of the unit
+scene, traces it in a packet of 8 and stores the float64 result, in one
+pass with no temporaries. Batches are split into slices that the threads
+of a pool claim in turn (a guided schedule, :func:`_chunks`); the kernels
+release the GIL. Rays are independent, so results are bit-identical for
+every thread count and chunk size.
 
-On one thread the float64 API runs at 0.87-0.96x raw embreex speed for
-closest hits and 0.90-0.94x for occlusion; on two threads at 1.6-1.8x raw
-single-thread speed, against 1.75-1.9x for raw embreex on two
-(``experiments/bench_rays.py``, a 2-core machine). What remains is mostly
-memory traffic: the float64/int64 hit records take 64 bytes per ray
-(embreex's 32), which the OS also zeroes on first touch, and the float64
-rays 48 bytes (embreex's 24), read once by the kernel.
+On one thread the float64 API runs at 0.96-1.01x raw embreex ``run()``
+for closest hits and 0.99-1.32x for occlusion, where packets pay most; on
+two threads at 1.86-2.39x raw single-thread speed
+(``experiments/bench_rays.py``, a 2-core machine). Before the kernels
+called Embree themselves, embreex's ``run()`` traced one ray at a time
+into arrays of its own, and the conversions around it held the wrapper to
+0.87-0.96x on one thread and 1.6-1.8x on two.
 
 References
 ----------
@@ -48,9 +48,11 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
-from embreex import rtcore_scene
-from embreex.mesh_construction import TriangleMesh
-
+from . import embree
+from .embree import (
+    DIR_X, DIR_Y, DIR_Z, FLAGS, GEOM_ID, INST_ID, INVALID_ID, LANES, MASK, ORG_X, ORG_Y, ORG_Z,
+    PRIM_ID, RAY_ID, TFAR, TIME, TNEAR, U, V,
+)
 from .jit import kernel
 from .validation import as_array, as_directions, as_vectors, describe, positive_int
 
@@ -70,6 +72,10 @@ _OFFSET_REL = 2.0**-15
 # its length, which a surface met at a grazing angle a turns into 1e-7 / a
 # along the ray, so targets on surfaces seen down to a ~ 1e-3 rad stay visible.
 _SHADOW_EPS = 2.0**-13
+
+# The smallest slice a thread claims, unless ``chunk`` is smaller: its
+# ~0.7 ms of tracing dwarfs the ~30 us of Python a slice costs.
+_MIN_CHUNK = 4096
 
 _F32_MAX = float(np.finfo(np.float32).max)
 _F64_MAX = float(np.finfo(np.float64).max)
@@ -203,8 +209,7 @@ class RayCaster:
         # Robust mode costs 15-25 % of the speed but lets ~5x fewer rays aimed
         # at shared edges and vertices slip between the triangles (12 vs 2
         # in 3900 such rays on an icosphere): no light leaks through seams.
-        self._scene = rtcore_scene.EmbreeScene(robust=True)
-        prims, geoms, normals, counts = [], [], [], []
+        prims, geoms, normals, counts, unit_meshes = [], [], [], [], []
         for index, ((vertices, faces), keep) in enumerate(zip(parts, kept)):
             if not keep.any():
                 continue
@@ -213,13 +218,14 @@ class RayCaster:
             used, local = np.unique(tri, return_inverse=True)
             unit = np.empty((len(used), 3), dtype=np.float32)
             np.multiply(vertices[used] - self.center, self._inv_scale, out=unit, casting="same_kind")
-            TriangleMesh(self._scene, unit, local.reshape(-1, 3).astype(np.int32))
+            unit_meshes.append((unit, local.reshape(-1, 3)))
             v0, v1, v2 = vertices[tri[:, 0]], vertices[tri[:, 1]], vertices[tri[:, 2]]
             cross = np.cross(v1 - v0, v2 - v0)
             normals.append(cross / np.linalg.norm(cross, axis=1)[:, None])
             prims.append(face_ids)
             geoms.append(np.full(len(face_ids), index))
             counts.append(len(face_ids))
+        self._embree = embree.Scene(unit_meshes)
         self._emb_base = _padded_offsets(counts)
         self._tri_prim = np.concatenate(prims + [[-1]]).astype(np.int64)
         self._tri_geom = np.concatenate(geoms + [[-1]]).astype(np.int64)
@@ -254,23 +260,16 @@ class RayCaster:
         """
         o, d, tmax = self._check_rays(origins, directions, tmax)
         n = len(o)
-        hits = Hits(
-            t=np.empty(n),
-            prim=np.empty(n, dtype=np.int64),
-            geom=np.empty(n, dtype=np.int64),
-            u=np.empty(n),
-            v=np.empty(n),
-            ng=np.empty((n, 3)),
-        )
+        hits = _empty_hits(n)
 
         def work(s):
-            o32, d32, tf = self._unit_rays(o[s], d[s], tmax if len(tmax) == 1 else tmax[s])
-            r = self._scene.run(o32, d32, dists=tf, query="INTERSECT", output=1)
-            _store_hits(
-                r["geomID"], r["primID"], r["tfar"], r["u"], r["v"], self._emb_base, self._tri_prim,
-                self._tri_geom, self._tri_ng, self.scale,
+            status = _trace_hits(
+                embree.INTERSECT8, self._embree.handle, *embree.packet(), o[s], d[s],
+                tmax if len(tmax) == 1 else tmax[s], self.center, self._inv_scale, self.scale, self._emb_base,
+                self._tri_prim, self._tri_geom, self._tri_ng,
                 hits.t[s], hits.prim[s], hits.geom[s], hits.u[s], hits.v[s], hits.ng[s],
             )
+            self._ray_error(status, o[s], d[s])
 
         self._map(work, n)
         return hits
@@ -303,8 +302,11 @@ class RayCaster:
         out = np.empty(len(o), dtype=bool)
 
         def work(s):
-            o32, d32, tf = self._unit_rays(o[s], d[s], tmax if len(tmax) == 1 else tmax[s])
-            np.not_equal(self._occluders(o32, d32, tf), -1, out=out[s])
+            status = _trace_occluded(
+                embree.OCCLUDED8, self._embree.handle, *embree.packet(), o[s], d[s],
+                tmax if len(tmax) == 1 else tmax[s], self.center, self._inv_scale, out[s],
+            )
+            self._ray_error(status, o[s], d[s])
 
         self._map(work, len(o))
         return out
@@ -492,7 +494,7 @@ class RayCaster:
     # internals
 
     def _check_rays(self, origins, directions, tmax):
-        """Shapes and ``tmax`` up front; finiteness per chunk (see _unit_rays).
+        """Shapes and ``tmax`` up front; finiteness per chunk (see _ray_error).
 
         ``tmax`` comes back as ``(N,)``, or ``(1,)`` for a scalar or None
         (inf), so that one kernel signature serves all three.
@@ -513,38 +515,18 @@ class RayCaster:
             raise ValueError(f"tmax must be in [0, inf], got {t[bad][0]} in {describe(t)}")
         return o, d, np.array(t[:1]) if scalar else np.ascontiguousarray(t)
 
-    def _unit_rays(self, o, d, tmax):
-        """World rays -> float32 unit-scene origins, unit directions and limits.
+    def _ray_error(self, status, o, d):
+        """Raise for the first kind of bad ray a tracing kernel's ``status`` flags.
 
-        Parameters
-        ----------
-        o, d : (n, 3) float64
-            Unvalidated origins and directions, C-contiguous.
-        tmax : (n,) or (1,) float64
-            Limits, world units, validated.
-
-        Returns
-        -------
-        o32, d32 : (n, 3) float32
-        tf : (n,) float32
-
-        Raises
-        ------
-        ValueError
-            For non-finite or out-of-range origins, then for non-finite or
-            zero directions; only a failure pays for finding the culprit.
+        Origins non-finite or beyond float32 range of the unit scene come
+        first, then non-finite or zero directions; only a failure pays for
+        finding the culprit.
         """
-        n = len(o)
-        o32 = np.empty((n, 3), dtype=np.float32)
-        d32 = np.empty((n, 3), dtype=np.float32)
-        tf = np.empty(n, dtype=np.float32)
-        status = _unit_scene_rays(o, d, self.center, self._inv_scale, tmax, o32, d32, tf)
         if status & _BAD_ORIGIN:
             self._origin_error("origins", o)
         if status & _BAD_DIRECTION:
             as_vectors("directions", d)
             as_directions("directions", d[np.abs(d).max(axis=1) == 0])
-        return o32, d32, tf
 
     def _origin_error(self, name, o):
         """Raise for origins not finite or beyond float32 range of the unit scene."""
@@ -553,12 +535,6 @@ class RayCaster:
             f"{name} must lie within float32 range of the scene, |p - center| < "
             f"{_F32_MAX * self.scale:g}, got {describe(o)}"
         )
-
-    def _occluders(self, o32, d32, tf) -> np.ndarray:
-        """``(n,) int32`` Embree's occlusion result: -1 where the ray is clear."""
-        # The default output; output=1 returns uninitialised arrays for
-        # OCCLUDED queries in embreex 4.4.
-        return self._scene.run(o32, d32, dists=tf, query="OCCLUDED")
 
     def _spawn(self, p, n, d) -> np.ndarray:
         """:meth:`spawn` on validated ``(N, 3)`` arrays, ``n`` unit."""
@@ -577,33 +553,26 @@ class RayCaster:
         out = np.empty(len(p), dtype=bool)
 
         def work(s):
-            m = s.stop - s.start
-            o32 = np.empty((m, 3), dtype=np.float32)
-            d32 = np.empty((m, 3), dtype=np.float32)
-            tf = np.empty(m, dtype=np.float32)
-            clear = out[s]
             ps, ns, ws = p[s], n[s], w[s]
-            if not _shadow_rays(ps, ns, ws, segment, self.center, self._offset_abs, self._inv_scale,
-                                o32, d32, tf, clear):
+            if not _trace_shadow(embree.OCCLUDED8, self._embree.handle, *embree.packet(), ps, ns, ws, segment,
+                                 self.center, self._offset_abs, self._inv_scale, out[s]):
                 o = np.empty_like(ps)
                 _offset_origins(ps, ns, ws - ps if segment else ws, self.center, self._offset_abs, o)
                 self._origin_error("points", o)
-            clear |= self._occluders(o32, d32, tf) == -1
 
         self._map(work, len(p))
         return out
 
     def _map(self, work, n):
-        """Run ``work(slice)`` over ``[0, n)`` in chunks, on the pool if it pays."""
+        """Run ``work(slice)`` over ``[0, n)`` in chunks, on the pool if it pays.
+
+        The workers claim chunks in order from one list until it runs out,
+        and an exception of the earliest failing chunk is the one raised,
+        so errors do not depend on the timing of the threads either.
+        """
         if n == 0:
             return
-        count = -(-n // self._chunk)
-        if count > 1 and self._threads > 1:
-            # Equal shares per worker: with 2 threads, chunks of 65536 and
-            # 34464 would leave one thread idle for half the time.
-            count = -(-count // self._threads) * self._threads
-        size = -(-n // count)
-        slices = [slice(i, min(i + size, n)) for i in range(0, n, size)]
+        slices = _chunks(n, self._chunk, self._threads)
         if len(slices) == 1 or self._threads == 1:
             for s in slices:
                 work(s)
@@ -611,8 +580,66 @@ class RayCaster:
         with self._pool_lock:  # render tiles share one caster from several threads
             if self._pool is None:
                 self._pool = ThreadPoolExecutor(max_workers=self._threads, thread_name_prefix="rays")
-        # list() re-raises the first worker exception here.
-        list(self._pool.map(work, slices))
+        claim, lock, failures = iter(enumerate(slices)), threading.Lock(), []
+
+        def worker():
+            while True:
+                with lock:
+                    index, s = next(claim, (None, None))
+                if s is None:
+                    return
+                try:
+                    work(s)
+                except Exception as exc:  # noqa: BLE001 -- re-raised below, earliest chunk first
+                    failures.append((index, exc))
+
+        for future in [self._pool.submit(worker) for _ in range(min(self._threads, len(slices)))]:
+            future.result()
+        if failures:
+            raise min(failures, key=lambda f: f[0])[1]
+
+
+def _chunks(n, chunk, threads) -> list[slice]:
+    """Guided schedule: slices of ``[0, n)`` shrinking from ``chunk`` rays.
+
+    On one thread, or for a batch of at most ``chunk`` rays, slices of
+    ``chunk``: a render's tiles already keep the threads busy, and handing
+    their batches to the pool cost 5-15 % of a render. Otherwise each slice takes
+    ``1 / (2 threads)`` of the rays still unclaimed, at most ``chunk`` and
+    at least ``_MIN_CHUNK`` (or ``chunk`` if smaller), as OpenMP's guided
+    schedule: few large slices first, small ones last, so that a thread
+    that drew the slower rays (grazing ones, a dense part of the mesh) is
+    not left finishing alone. Equal slices of 48568 shadow rays on a
+    327680-triangle sphere took 9.7-12.2 ms each, which kept 2 threads
+    at 1.75x one thread; halves ran at 1.93x (``experiments/bench_rays.py``).
+    """
+    out, start = [], 0
+    while start < n:
+        left = n - start
+        size = chunk if threads == 1 or n <= chunk else min(chunk, max(_MIN_CHUNK, -(-left // (2 * threads))))
+        out.append(slice(start, min(start + size, n)))
+        start += size
+    return out
+
+
+def _empty_hits(n) -> Hits:
+    """Uninitialised :class:`Hits` of ``n`` rays, its six fields views of one block.
+
+    One allocation instead of six: a block of 4 MiB or more is one that
+    numpy asks the kernel to back with huge pages, and one that glibc keeps
+    for reuse once freed, where six 2 MiB arrays go back to the OS and
+    fault in afresh, 4 KiB at a time, on every call (3000 faults, 4 ms of
+    a 50 ms call at 512^2 rays, measured by ``experiments/bench_rays.py``).
+    """
+    block = np.empty(8 * n)
+    return Hits(
+        t=block[:n],
+        prim=block[n : 2 * n].view(np.int64),
+        geom=block[2 * n : 3 * n].view(np.int64),
+        u=block[3 * n : 4 * n],
+        v=block[4 * n : 5 * n],
+        ng=block[5 * n :].reshape(n, 3),
+    )
 
 
 def _padded_offsets(counts) -> np.ndarray:
@@ -706,8 +733,9 @@ def _nondegenerate(vertices, faces) -> np.ndarray:
 
 
 # ----------------------------------------------------------------------
-# kernels: the float64 <-> float32 glue around Embree, one pass per chunk,
-# run inside the worker threads (they release the GIL)
+# kernels: each builds float32 rays of the unit scene from the float64
+# inputs, traces them in packets of LANES with Embree and stores float64
+# results, one pass per chunk, inside the worker threads (they release the GIL)
 
 # Status bits the kernels return (per kernel); the caller raises the matching error.
 _BAD_ORIGIN = 1
@@ -716,97 +744,175 @@ _BAD_INDEX = 1
 _BAD_UV = 2
 
 
-@kernel
-def _unit_scene_rays(o, d, center, inv_scale, tmax, o32, d32, tf):
-    """World rays -> float32 rays of the unit scene, validated on the way.
+@kernel(inline="always")
+def _unit_point(x, y, z, center, inv_scale):
+    """World point -> float32 point of the unit scene: ``(ok, x32, y32, z32)``.
+
+    Each coordinate ``(x - center) * inv_scale`` is computed in float64 and
+    rounded once; ``ok`` is False if one is non-finite in float32 (the point
+    was non-finite, or too far for float32).
+    """
+    x32 = np.float32((x - center[0]) * inv_scale)
+    y32 = np.float32((y - center[1]) * inv_scale)
+    z32 = np.float32((z - center[2]) * inv_scale)
+    return abs(x32) <= _F32_MAX and abs(y32) <= _F32_MAX and abs(z32) <= _F32_MAX, x32, y32, z32
+
+
+@kernel(inline="always")
+def _unit_ray(o, d, i, center, inv_scale):
+    """World ray ``i`` -> float32 ray of the unit scene, validated on the way.
 
     Parameters
     ----------
     o, d : (n, 3) float64
         Origins, world units, and directions of any non-zero length;
         not validated.
+    i : int
+        Row.
     center : (3,) float64
         Scene centre, world units.
     inv_scale : float
         1 / scene diagonal, 1 / world units.
-    tmax : (n,) or (1,) float64
-        Ray limits, world units, ``>= 0``, ``inf`` allowed; a single value
-        serves every ray.
-    o32, d32 : (n, 3) float32
-        Out: ``(o - center) * inv_scale`` and ``d / |d|``, each computed in
-        float64 and rounded once.
-    tf : (n,) float32
-        Out: ``tmax * inv_scale``; a finite limit beyond float32 range
-        becomes inf, as it should.
 
     Returns
     -------
-    int
-        ``_BAD_ORIGIN`` if an origin is non-finite in float32 (non-finite,
+    status : int
+        ``_BAD_ORIGIN`` if the origin is non-finite in float32 (non-finite,
         or too far for float32: the test on the float32 result catches
-        both), plus ``_BAD_DIRECTION`` if a direction is non-finite or zero.
+        both), plus ``_BAD_DIRECTION`` if the direction is non-finite or zero.
+    ox, oy, oz, dx, dy, dz : float32
+        ``(o - center) * inv_scale`` and ``d / |d|``, each computed in
+        float64 and rounded once.
+    """
+    ok, ox, oy, oz = _unit_point(o[i, 0], o[i, 1], o[i, 2], center, inv_scale)
+    status = 0 if ok else _BAD_ORIGIN
+    x, y, z = d[i, 0], d[i, 1], d[i, 2]
+    n2 = x * x + y * y + z * z
+    # Non-finite and zero vectors have a squared norm outside the normal
+    # float64 range, so one test flags them; the rows it flags that are
+    # merely very long or very short are scaled by 2^-k (exactly) first.
+    if not (n2 >= _F64_TINY and n2 <= _F64_MAX):
+        big = max(abs(x), abs(y), abs(z))
+        if x != x or y != y or z != z or not (0.0 < big <= _F64_MAX):
+            status |= _BAD_DIRECTION
+            x, y, z, n2 = 0.0, 0.0, 0.0, 1.0
+        else:
+            e = -math.frexp(big)[1]
+            x, y, z = math.ldexp(x, e), math.ldexp(y, e), math.ldexp(z, e)
+            n2 = x * x + y * y + z * z
+    norm = math.sqrt(n2)
+    return status, ox, oy, oz, np.float32(x / norm), np.float32(y / norm), np.float32(z / norm)
+
+
+@kernel(inline="always")
+def _set_ray(rays, ids, valid, j, ox, oy, oz, dx, dy, dz, tfar):
+    """Lane ``j`` of a packet (:func:`radiometry.embree.packet`): the ray ``o + t d``, ``0 <= t <= tfar``."""
+    rays[ORG_X * LANES + j] = ox
+    rays[ORG_Y * LANES + j] = oy
+    rays[ORG_Z * LANES + j] = oz
+    rays[TNEAR * LANES + j] = 0.0
+    rays[DIR_X * LANES + j] = dx
+    rays[DIR_Y * LANES + j] = dy
+    rays[DIR_Z * LANES + j] = dz
+    rays[TIME * LANES + j] = 0.0
+    rays[TFAR * LANES + j] = tfar
+    ids[MASK * LANES + j] = INVALID_ID  # all mask bits: every geometry
+    ids[RAY_ID * LANES + j] = 0
+    ids[FLAGS * LANES + j] = 0
+    # No hit yet: Embree's API asks for geomID and instID[0] to be invalid.
+    ids[GEOM_ID * LANES + j] = INVALID_ID
+    ids[INST_ID * LANES + j] = INVALID_ID
+    valid[j] = -1
+
+
+@kernel(inline="always")
+def _fill_packet(rays, ids, valid, o, d, tmax, b, m, center, inv_scale):
+    """Rays ``b .. b+m-1`` (:func:`_unit_ray`, limits ``tmax``) into a packet's first ``m`` lanes.
+
+    Returns the status bits; a bad ray's lane and the lanes past ``m``
+    are left invalid.
     """
     status = 0
     step = 1 if len(tmax) > 1 else 0
-    for i in range(len(o)):
-        for k in range(3):
-            x = np.float32((o[i, k] - center[k]) * inv_scale)
-            o32[i, k] = x
-            if not abs(x) <= _F32_MAX:
-                status |= _BAD_ORIGIN
-        x, y, z = d[i, 0], d[i, 1], d[i, 2]
-        n2 = x * x + y * y + z * z
-        # Non-finite and zero vectors have a squared norm outside the normal
-        # float64 range, so one test flags them; the rows it flags that are
-        # merely very long or very short are scaled by 2^-k (exactly) first.
-        if not (n2 >= _F64_TINY and n2 <= _F64_MAX):
-            big = max(abs(x), abs(y), abs(z))
-            if x != x or y != y or z != z or not (0.0 < big <= _F64_MAX):
-                status |= _BAD_DIRECTION
-                x, y, z, n2 = 0.0, 0.0, 0.0, 1.0
-            else:
-                e = -math.frexp(big)[1]
-                x, y, z = math.ldexp(x, e), math.ldexp(y, e), math.ldexp(z, e)
-                n2 = x * x + y * y + z * z
-        norm = math.sqrt(n2)
-        d32[i, 0] = x / norm
-        d32[i, 1] = y / norm
-        d32[i, 2] = z / norm
-        tf[i] = tmax[i * step] * inv_scale
+    for j in range(LANES):
+        valid[j] = 0
+        if j < m:
+            bad, ox, oy, oz, dx, dy, dz = _unit_ray(o, d, b + j, center, inv_scale)
+            status |= bad
+            if bad == 0:
+                _set_ray(rays, ids, valid, j, ox, oy, oz, dx, dy, dz, np.float32(tmax[(b + j) * step] * inv_scale))
     return status
 
 
 @kernel
-def _store_hits(geom_id, prim_id, tfar, u, v, emb_base, tri_prim, tri_geom, tri_ng, scale,
-                t, prim, geom, u64, v64, ng):
-    """Embree's float32 hits of the unit scene -> the float64 :class:`Hits` fields.
+def _trace_hits(isect8, scene, rays, ids, valid, o, d, tmax, center, inv_scale, scale,
+                emb_base, tri_prim, tri_geom, tri_ng, t, prim, geom, u64, v64, ng):
+    """Closest hits of world rays, as the float64 :class:`Hits` fields.
 
     Parameters
     ----------
-    geom_id, prim_id : (n,) int32
-        Embree's mesh and triangle ids, -1 on a miss.
-    tfar, u, v : (n,) float32
-        Unit-scene distances (the ray's limit on a miss) and barycentrics.
+    isect8, scene : :data:`radiometry.embree.INTERSECT8` and a scene handle
+    rays, ids, valid
+        A packet of :func:`radiometry.embree.packet`.
+    o, d : (n, 3) float64
+        Unvalidated origins, world units, and directions (see :func:`_unit_ray`).
+    tmax : (n,) or (1,) float64
+        Limits, world units, validated; a single value serves every ray.
+        A finite limit beyond float32 range in the unit scene becomes inf.
+    center, inv_scale, scale
+        Scene centre, world units, 1 / diagonal and diagonal.
     emb_base, tri_prim, tri_geom, tri_ng
         The tables of :meth:`RayCaster._build_embree`; a miss reaches their
         sentinel row through the padding of ``emb_base``.
-    scale : float
-        Scene diagonal, world units.
     t, prim, geom, u64, v64 : (n,) float64 / int64
-        Out: the :class:`Hits` fields of the chunk; ``t`` inf on a miss.
+        Out: the :class:`Hits` fields; ``t`` inf and ``u``, ``v`` 0 on a miss.
     ng : (n, 3) float64
         Out: float64 unit normals, zeros on a miss.
+
+    Returns
+    -------
+    int
+        The status bits of :func:`_unit_ray` over all rays; rays with a bad
+        status are not traced and their outputs are unspecified.
     """
-    for i in range(len(geom_id)):
-        g = geom_id[i]
-        k = emb_base[g] + prim_id[i]
-        prim[i] = tri_prim[k]
-        geom[i] = tri_geom[k]
-        t[i] = np.inf if g < 0 else tfar[i] * scale
-        u64[i] = u[i]
-        v64[i] = v[i]
-        for c in range(3):
-            ng[i, c] = tri_ng[k, c]
+    status = 0
+    vptr, rptr = valid.ctypes.data, rays.ctypes.data
+    for b in range(0, len(o), LANES):
+        m = min(LANES, len(o) - b)
+        status |= _fill_packet(rays, ids, valid, o, d, tmax, b, m, center, inv_scale)
+        isect8(vptr, scene, rptr, 0)
+        for j in range(m):
+            i = b + j
+            hit = valid[j] != 0 and ids[GEOM_ID * LANES + j] != INVALID_ID
+            g = np.int64(ids[GEOM_ID * LANES + j]) if hit else -1
+            k = emb_base[g] + (np.int64(ids[PRIM_ID * LANES + j]) if hit else -1)
+            prim[i] = tri_prim[k]
+            geom[i] = tri_geom[k]
+            t[i] = rays[TFAR * LANES + j] * scale if hit else np.inf
+            u64[i] = rays[U * LANES + j] if hit else 0.0
+            v64[i] = rays[V * LANES + j] if hit else 0.0
+            for c in range(3):
+                ng[i, c] = tri_ng[k, c]
+    return status
+
+
+@kernel
+def _trace_occluded(occ8, scene, rays, ids, valid, o, d, tmax, center, inv_scale, out):
+    """Whether a surface lies on each world ray within its limit.
+
+    Arguments as :func:`_trace_hits` (``occ8`` is
+    :data:`radiometry.embree.OCCLUDED8`); ``out (n,) bool`` receives the
+    answers. Returns the status bits; rays with a bad status are not traced.
+    """
+    status = 0
+    vptr, rptr = valid.ctypes.data, rays.ctypes.data
+    for b in range(0, len(o), LANES):
+        m = min(LANES, len(o) - b)
+        status |= _fill_packet(rays, ids, valid, o, d, tmax, b, m, center, inv_scale)
+        occ8(vptr, scene, rptr, 0)
+        for j in range(m):
+            out[b + j] = valid[j] != 0 and rays[TFAR * LANES + j] < 0  # Embree sets -inf when blocked
+    return status
 
 
 @kernel
@@ -876,68 +982,85 @@ def _offset_origins(p, n, d, center, offset_abs, out):
         out[i, 0], out[i, 1], out[i, 2] = _offset_row(p, n, i, side, center, offset_abs)
 
 
-@kernel
-def _shadow_rays(p, n, w, segment, center, offset_abs, inv_scale, o32, d32, tf, clear):
-    """Float32 shadow rays of the unit scene from surface points.
+@kernel(inline="always")
+def _shadow_ray(p, n, w, i, segment, center, offset_abs, inv_scale):
+    """Float32 shadow ray ``i`` of the unit scene from a surface point.
 
     Parameters
     ----------
     p, n, w : (n, 3) float64
         Surface points, world units, unit normals, and targets (world units)
         if ``segment`` else unit directions.
+    i : int
+        Row.
     segment : bool
-        Rays to targets (:meth:`RayCaster.visible`) or along directions
+        Ray to a target (:meth:`RayCaster.visible`) or along a direction
         (:meth:`RayCaster.visible_dirs`).
     center, offset_abs, inv_scale
         Scene centre and offset floor, world units, and 1 / diagonal.
-    o32, d32 : (n, 3) float32
-        Out: offset origins and unit directions in the unit scene.
-    tf : (n,) float32
-        Out: ray limits: the segment stopped short of its target by the
-        float32 error bound there plus ``2^-13`` of its length; inf for
-        directions.
-    clear : (n,) bool
-        Out: segments too short to hold an occluder; False for directions.
 
     Returns
     -------
-    bool
-        Whether every offset origin lies within float32 range of the scene.
+    ok : bool
+        Whether the offset origin lies within float32 range of the scene.
+    ox, oy, oz, dx, dy, dz : float32
+        Offset origin and unit direction in the unit scene.
+    tfar : float32
+        The segment stopped short of its target by the float32 error bound
+        there plus ``2^-13`` of its length; inf for a direction.
+    empty : bool
+        A segment too short to hold an occluder; False for a direction.
+    """
+    # Each mode returns from its own branch: with the modes' code merged
+    # after a shared head, numba's loop over rows ran 5x slower.
+    if not segment:
+        sx, sy, sz = w[i, 0], w[i, 1], w[i, 2]
+        ox, oy, oz = _offset_row(p, n, i, n[i, 0] * sx + n[i, 1] * sy + n[i, 2] * sz, center, offset_abs)
+        ok, x32, y32, z32 = _unit_point(ox, oy, oz, center, inv_scale)
+        return ok, x32, y32, z32, np.float32(sx), np.float32(sy), np.float32(sz), np.float32(np.inf), False
+    qx, qy, qz = w[i, 0], w[i, 1], w[i, 2]
+    side = n[i, 0] * (qx - p[i, 0]) + n[i, 1] * (qy - p[i, 1]) + n[i, 2] * (qz - p[i, 2])
+    ox, oy, oz = _offset_row(p, n, i, side, center, offset_abs)
+    sx, sy, sz = qx - ox, qy - oy, qz - oz
+    dist = math.sqrt(sx * sx + sy * sy + sz * sz)
+    big = max(abs(qx - center[0]), abs(qy - center[1]), abs(qz - center[2]))
+    limit = max(dist - (offset_abs + _OFFSET_REL * big + _SHADOW_EPS * dist), 0.0)
+    if dist == 0:
+        # The target sits exactly at the offset origin: the segment is
+        # empty and any unit direction serves.
+        sx, sy, sz, dist = n[i, 0], n[i, 1], n[i, 2], 1.0
+    ok, x32, y32, z32 = _unit_point(ox, oy, oz, center, inv_scale)
+    # A segment shorter than the error bound has nothing in it, even where
+    # a surface passes through its origin.
+    return (ok, x32, y32, z32, np.float32(sx / dist), np.float32(sy / dist), np.float32(sz / dist),
+            np.float32(limit * inv_scale), limit == 0)
+
+
+@kernel
+def _trace_shadow(occ8, scene, rays, ids, valid, p, n, w, segment, center, offset_abs, inv_scale, clear):
+    """Whether each shadow ray from a surface point is unblocked (see :func:`_shadow_ray`).
+
+    ``occ8``, ``scene``, ``rays``, ``ids``, ``valid`` as in
+    :func:`_trace_occluded`; ``clear (n,) bool`` receives the answers.
+    Returns whether every offset origin lay within float32 range; rays
+    whose origin did not are not traced.
     """
     ok = True
-    for i in range(len(p)):
-        if segment:
-            sx, sy, sz = w[i, 0] - p[i, 0], w[i, 1] - p[i, 1], w[i, 2] - p[i, 2]
-        else:
-            sx, sy, sz = w[i, 0], w[i, 1], w[i, 2]
-        side = n[i, 0] * sx + n[i, 1] * sy + n[i, 2] * sz
-        ox, oy, oz = _offset_row(p, n, i, side, center, offset_abs)
-        if segment:
-            qx, qy, qz = w[i, 0], w[i, 1], w[i, 2]
-            sx, sy, sz = qx - ox, qy - oy, qz - oz
-            dist = math.sqrt(sx * sx + sy * sy + sz * sz)
-            big = max(abs(qx - center[0]), abs(qy - center[1]), abs(qz - center[2]))
-            limit = max(dist - (offset_abs + _OFFSET_REL * big + _SHADOW_EPS * dist), 0.0)
-            if dist == 0:
-                # The target sits exactly at the offset origin: the segment
-                # is empty and any unit direction serves.
-                sx, sy, sz, dist = n[i, 0], n[i, 1], n[i, 2], 1.0
-            d32[i, 0] = sx / dist
-            d32[i, 1] = sy / dist
-            d32[i, 2] = sz / dist
-            tf[i] = limit * inv_scale
-            # A segment shorter than the error bound has nothing in it, even
-            # where a surface passes through its origin.
-            clear[i] = limit == 0
-        else:
-            d32[i, 0] = sx
-            d32[i, 1] = sy
-            d32[i, 2] = sz
-            tf[i] = np.inf
-            clear[i] = False
-        for k, x in ((0, ox), (1, oy), (2, oz)):
-            x32 = np.float32((x - center[k]) * inv_scale)
-            o32[i, k] = x32
-            if not abs(x32) <= _F32_MAX:
-                ok = False
+    vptr, rptr = valid.ctypes.data, rays.ctypes.data
+    for b in range(0, len(p), LANES):
+        m = min(LANES, len(p) - b)
+        for j in range(LANES):
+            valid[j] = 0
+            if j < m:
+                good, ox, oy, oz, dx, dy, dz, tfar, empty = _shadow_ray(
+                    p, n, w, b + j, segment, center, offset_abs, inv_scale
+                )
+                ok = ok and good
+                clear[b + j] = empty
+                if good and not empty:
+                    _set_ray(rays, ids, valid, j, ox, oy, oz, dx, dy, dz, tfar)
+        occ8(vptr, scene, rptr, 0)
+        for j in range(m):
+            if valid[j] != 0:
+                clear[b + j] = rays[TFAR * LANES + j] >= 0  # Embree sets -inf when blocked
     return ok

@@ -95,7 +95,7 @@ def test_lab_side_json_structure(tiny_scene, tmp_path):
     prof = loaded["profile"]["tiny"]
     assert prof["samples"] == 16 * 12 * TINY.profile_spp
     assert prof["seconds_profiled"] > 0
-    assert "Embree traversal (embreex run)" in prof["by_module_seconds"]
+    assert "ray casting: Embree and its float64 glue (rays.py)" in prof["by_module_seconds"]
     total = prof["seconds_profiled"]
     assert abs(sum(prof["by_module_seconds"].values()) - total) < 0.05 * total + 1e-3
     assert isinstance(loaded["targets"], list)
