@@ -1074,6 +1074,7 @@ def _category(filename: str, name: str) -> str | None:
         return "BRDF (brdfs/)"
     return {
         "rays.py": "ray casting: Embree and its float64 glue (rays.py)",
+        "embree.py": "ray casting: Embree and its float64 glue (rays.py)",
         "frames.py": "frames (frames.py)",
         "lights.py": "lights (lights.py)",
         "distributions.py": "lights (lights.py)",
