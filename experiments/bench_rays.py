@@ -3,10 +3,12 @@
 Both trace identical rays in identical Embree scenes (the wrapper's unit
 scene, robust mode): camera rays at icospheres of 5120 and 327680
 triangles, and cosine-distributed shadow rays leaving the camera's hit
-points. The raw side gets its float32 rays ready-made, so the ratio
-wrapper/raw is the whole price of the float64 API: validation,
+points. The raw side gets its float32 rays ready-made and traces them
+one at a time; the wrapper pays for its float64 API (validation,
 normalization, the unit-scene transform, float64 normals and the
-float64/int64 outputs. Every figure is the median of several runs, raw and
+float64/int64 outputs) but traces through Embree's 8-wide packets
+(:mod:`radiometry.embree`), so the ratio wrapper/raw weighs the one
+against the other and can exceed 1. Every figure is the median of several runs, raw and
 wrapper interleaved so that a change in machine load hits both alike.
 
 Usage: ``python -m experiments.bench_rays [--quick]``. :func:`run` returns

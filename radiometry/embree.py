@@ -158,6 +158,11 @@ class Scene:
 def packet() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A fresh, aligned ray packet and valid mask for one kernel call.
 
+    The fields no query changes are set once here: ``tnear`` and ``time``
+    0, every ``mask`` bit set (all geometry), ``id`` and ``flags`` 0. Embree
+    writes only ``tfar`` and the hit rows, so a kernel sets per ray just
+    the origin, direction, ``tfar`` and the no-hit ids.
+
     Returns
     -------
     rays : (PACKET_ROWS * LANES,) float32
@@ -165,10 +170,12 @@ def packet() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     ids : (PACKET_ROWS * LANES,) uint32
         The same memory, for the integer fields.
     valid : (LANES,) int32
-        The valid mask (-1 traces the lane, 0 skips it).
+        The valid mask (-1 traces the lane, 0 skips it), all 0.
     """
-    rays = _aligned(PACKET_ROWS * LANES, np.float32)
-    return rays, rays.view(np.uint32), _aligned(LANES, np.int32)
+    rays = _aligned(PACKET_ROWS * LANES, np.float32)  # zeros: tnear, time, id, flags
+    ids = rays.view(np.uint32)
+    ids[MASK * LANES : (MASK + 1) * LANES] = INVALID_ID
+    return rays, ids, _aligned(LANES, np.int32)
 
 
 def _aligned(n, dtype) -> np.ndarray:

@@ -50,8 +50,7 @@ from dataclasses import dataclass
 import numpy as np
 from . import embree
 from .embree import (
-    DIR_X, DIR_Y, DIR_Z, FLAGS, GEOM_ID, INST_ID, INVALID_ID, LANES, MASK, ORG_X, ORG_Y, ORG_Z,
-    PRIM_ID, RAY_ID, TFAR, TIME, TNEAR, U, V,
+    DIR_X, DIR_Y, DIR_Z, GEOM_ID, INST_ID, INVALID_ID, LANES, ORG_X, ORG_Y, ORG_Z, PRIM_ID, TFAR, U, V,
 )
 from .jit import kernel
 from .validation import as_array, as_directions, as_vectors, describe, positive_int
@@ -810,15 +809,11 @@ def _set_ray(rays, ids, valid, j, ox, oy, oz, dx, dy, dz, tfar):
     rays[ORG_X * LANES + j] = ox
     rays[ORG_Y * LANES + j] = oy
     rays[ORG_Z * LANES + j] = oz
-    rays[TNEAR * LANES + j] = 0.0
     rays[DIR_X * LANES + j] = dx
     rays[DIR_Y * LANES + j] = dy
     rays[DIR_Z * LANES + j] = dz
-    rays[TIME * LANES + j] = 0.0
     rays[TFAR * LANES + j] = tfar
-    ids[MASK * LANES + j] = INVALID_ID  # all mask bits: every geometry
-    ids[RAY_ID * LANES + j] = 0
-    ids[FLAGS * LANES + j] = 0
+    # tnear, time, mask, id and flags keep the values packet() gave them.
     # No hit yet: Embree's API asks for geomID and instID[0] to be invalid.
     ids[GEOM_ID * LANES + j] = INVALID_ID
     ids[INST_ID * LANES + j] = INVALID_ID

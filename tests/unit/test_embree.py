@@ -93,6 +93,10 @@ def test_the_library_is_embree_4_with_8_wide_packets():
     assert rays_.ctypes.data % 32 == 0 and valid.ctypes.data % 32 == 0
     assert rays_.size == ids.size == embree.PACKET_ROWS * embree.LANES and valid.size == embree.LANES
     assert np.shares_memory(rays_, ids)
+    # Fields no query changes: every mask bit set, tnear, time, id and flags 0.
+    fields = ids.reshape(embree.PACKET_ROWS, embree.LANES)
+    assert np.all(fields[embree.MASK] == embree.INVALID_ID)
+    assert not fields[[embree.TNEAR, embree.TIME, embree.RAY_ID, embree.FLAGS]].any()
 
 
 def test_a_missing_library_is_a_clear_import_error(tmp_path, monkeypatch):
