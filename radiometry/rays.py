@@ -23,10 +23,11 @@ of a pool claim in turn (a guided schedule, :func:`_chunks`); the kernels
 release the GIL. Rays are independent, so results are bit-identical for
 every thread count and chunk size.
 
-On one thread the float64 API runs at 0.96-1.01x raw embreex ``run()``
-for closest hits and 0.99-1.32x for occlusion, where packets pay most; on
-two threads at 1.86-2.39x raw single-thread speed
-(``experiments/bench_rays.py``, a 2-core machine). Before the kernels
+On one thread the float64 API runs at 0.98-1.04x raw embreex ``run()``
+for closest hits and 1.00-1.36x for occlusion, where packets pay most; on
+two threads mostly at 1.8-2.6x raw single-thread speed, with dips to
+1.5-1.75x in about one run in three, as raw embreex's own 2-thread scaling
+dips to 1.33x (``experiments/bench_rays.py``, a 2-vCPU machine). Before the kernels
 called Embree themselves, embreex's ``run()`` traced one ray at a time
 into arrays of its own, and the conversions around it held the wrapper to
 0.87-0.96x on one thread and 1.6-1.8x on two.
