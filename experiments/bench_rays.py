@@ -60,7 +60,7 @@ def run(quick: bool = False) -> dict:
     cpus = os.cpu_count() or 1
     thread_counts = sorted({1, cpus})
     result = {"cpus": cpus, "load_before": os.getloadavg()[0], "cases": []}
-    with ThreadPoolExecutor(cpus) as pool:
+    with ThreadPoolExecutor(max(cpus - 1, 1)) as pool:
         for subdivisions in SUBDIVISIONS:
             _bench_scene(subdivisions, side, repeats, thread_counts, pool, result)
     result["load_after"] = os.getloadavg()[0]
@@ -174,13 +174,28 @@ def _cosine_directions(rng, normals):
 
 
 def _raw_call(scene, o32, d32, kind, threads, pool):
-    """``run()`` on the whole batch, or on ``threads`` equal parts over the pool."""
+    """``run()`` on the whole batch, or on ``threads`` equal parts.
+
+    The caller runs the first part while the pool runs the others, as the
+    wrapper's caller traces beside its workers (``RayCaster._map``).
+    """
     output = 1 if kind == "INTERSECT" else None
+
+    def part(s):
+        return scene.run(o32[s], d32[s], query=kind, output=output)
+
     if threads == 1:
-        return lambda: scene.run(o32, d32, query=kind, output=output)
+        return lambda: part(slice(None))
     parts = np.array_split(np.arange(len(o32)), threads)
     slices = [slice(p[0], p[-1] + 1) for p in parts]
-    return lambda: list(pool.map(lambda s: scene.run(o32[s], d32[s], query=kind, output=output), slices))
+
+    def call():
+        futures = [pool.submit(part, s) for s in slices[1:]]
+        part(slices[0])
+        for future in futures:
+            future.result()
+
+    return call
 
 
 def _interleaved_medians(fns, repeats):

@@ -18,16 +18,17 @@ Embree is called through its C API (:mod:`radiometry.embree`, on the
 library embreex ships): one compiled kernel (:mod:`radiometry.jit`) per
 query validates each float64 ray, turns it into a float32 ray of the unit
 scene, traces it in a packet of 8 and stores the float64 result, in one
-pass with no temporaries. Batches are split into slices that the threads
-of a pool claim in turn (a guided schedule, :func:`_chunks`); the kernels
+pass with no temporaries. Batches are split into slices that the calling
+thread and a pool's workers claim in turn (a guided schedule,
+:func:`_chunks`); the kernels
 release the GIL. Rays are independent, so results are bit-identical for
 every thread count and chunk size.
 
-On one thread the float64 API runs at 0.98-1.04x raw embreex ``run()``
-for closest hits and 1.00-1.36x for occlusion, where packets pay most; on
-two threads mostly at 1.8-2.6x raw single-thread speed, with dips to
-1.5-1.75x in about one run in three, as raw embreex's own 2-thread scaling
-dips to 1.33x (``experiments/bench_rays.py``, a 2-vCPU machine). Before the kernels
+On one thread the float64 API runs at 0.97-1.04x raw embreex ``run()``
+for closest hits and 0.99-1.35x for occlusion, where packets pay most; on
+two threads at 1.87-2.58x raw single-thread speed over 25 runs
+(``experiments/bench_rays.py``, a 2-vCPU machine; the calling thread
+traces too, see :meth:`RayCaster._map`). Before the kernels
 called Embree themselves, embreex's ``run()`` traced one ray at a time
 into arrays of its own, and the conversions around it held the wrapper to
 0.87-0.96x on one thread and 1.6-1.8x on two.
@@ -134,8 +135,9 @@ class RayCaster:
         out of Embree, since no ray can hit them, but ``Hits.prim`` still
         refers to the caller's face indices.
     threads : int, optional
-        Worker threads for batches larger than ``chunk``; default
-        ``os.cpu_count()``. Results do not depend on it.
+        Threads tracing a batch larger than ``chunk``: the caller and
+        ``threads - 1`` pool workers; default ``os.cpu_count()``. Results
+        do not depend on it.
     chunk : int, optional
         Rays per chunk (default 65536): the unit of work of a thread and
         the bound on the size of temporaries. Results do not depend on it.
@@ -566,9 +568,15 @@ class RayCaster:
     def _map(self, work, n):
         """Run ``work(slice)`` over ``[0, n)`` in chunks, on the pool if it pays.
 
-        The workers claim chunks in order from one list until it runs out,
-        and an exception of the earliest failing chunk is the one raised,
-        so errors do not depend on the timing of the threads either.
+        The calling thread and ``threads - 1`` pool workers claim chunks in
+        order from one list until it runs out, and an exception of the
+        earliest failing chunk is the one raised, so errors do not depend on
+        the timing of the threads either. The caller works rather than
+        waits: with it blocked on ``threads`` pool workers, in 7 of 22 runs
+        of ``experiments/bench_rays.py --quick`` (2 vCPUs) one case's
+        2-thread speed fell to 1.5-1.75x raw single-thread (in the dip
+        timed per thread, one worker traced at 6.4 Mrays/s, the other at
+        9.1); with the caller working, none of 22 runs fell below 1.87x.
         """
         if n == 0:
             return
@@ -579,7 +587,7 @@ class RayCaster:
             return
         with self._pool_lock:  # render tiles share one caster from several threads
             if self._pool is None:
-                self._pool = ThreadPoolExecutor(max_workers=self._threads, thread_name_prefix="rays")
+                self._pool = ThreadPoolExecutor(max_workers=self._threads - 1, thread_name_prefix="rays")
         claim, lock, failures = iter(enumerate(slices)), threading.Lock(), []
 
         def worker():
@@ -593,7 +601,9 @@ class RayCaster:
                 except Exception as exc:  # noqa: BLE001 -- re-raised below, earliest chunk first
                     failures.append((index, exc))
 
-        for future in [self._pool.submit(worker) for _ in range(min(self._threads, len(slices)))]:
+        futures = [self._pool.submit(worker) for _ in range(min(self._threads, len(slices)) - 1)]
+        worker()
+        for future in futures:
             future.result()
         if failures:
             raise min(failures, key=lambda f: f[0])[1]

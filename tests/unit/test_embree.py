@@ -5,6 +5,9 @@ kernels call the same library through its C API, so every hit must match
 it bit for bit. That also checks the packet layout the kernels assume.
 """
 
+import threading
+import time
+
 import numpy as np
 import pytest
 import trimesh
@@ -145,3 +148,21 @@ def test_the_earliest_failing_slice_names_the_error():
             rc.intersect(late_origin, early_direction)
         with pytest.raises(ValueError, match="directions"):
             rc.occluded(late_origin, early_direction)
+
+
+@pytest.mark.parametrize("threads", [2, 3])
+def test_the_caller_traces_slices_beside_threads_minus_one_workers(threads):
+    # A caller blocked on its pool let one worker of two run 30 % slow in
+    # some processes (rays.RayCaster._map); the caller must take slices too.
+    rc = RayCaster(_meshes(), threads=threads, chunk=1000)
+    seen, lock = set(), threading.Lock()
+
+    def work(s):
+        with lock:
+            seen.add(threading.get_ident())
+        time.sleep(0.002)  # long enough that every thread gets a slice
+
+    rc._map(work, 50_000)
+    assert threading.get_ident() in seen
+    assert rc._pool._max_workers == threads - 1
+    assert len(seen) == threads
