@@ -832,13 +832,16 @@ def _set_ray(rays, ids, valid, j, ox, oy, oz, dx, dy, dz, tfar):
 
 
 @kernel(inline="always")
-def _fill_packet(rays, ids, valid, o, d, tmax, b, m, center, inv_scale):
-    """Rays ``b .. b+m-1`` (:func:`_unit_ray`, limits ``tmax``) into a packet's first ``m`` lanes.
+def _trace_packet(query8, scene, rays, ids, valid, o, d, tmax, b, center, inv_scale):
+    """Trace rays ``b .. b+m-1`` (:func:`_unit_ray`, limits ``tmax``) in a packet's first ``m`` lanes.
 
-    Returns the status bits; a bad ray's lane and the lanes past ``m``
-    are left invalid.
+    ``query8`` is :data:`radiometry.embree.INTERSECT8` or
+    :data:`radiometry.embree.OCCLUDED8`. Returns ``(status, m)``: the
+    status bits and ``m = min(LANES, len(o) - b)``; a bad ray's lane and
+    the lanes past ``m`` are left invalid, untraced.
     """
     status = 0
+    m = min(LANES, len(o) - b)
     step = 1 if len(tmax) > 1 else 0
     for j in range(LANES):
         valid[j] = 0
@@ -847,7 +850,8 @@ def _fill_packet(rays, ids, valid, o, d, tmax, b, m, center, inv_scale):
             status |= bad
             if bad == 0:
                 _set_ray(rays, ids, valid, j, ox, oy, oz, dx, dy, dz, np.float32(tmax[(b + j) * step] * inv_scale))
-    return status
+    query8(valid.ctypes.data, scene, rays.ctypes.data, 0)
+    return status, m
 
 
 @kernel
@@ -882,11 +886,9 @@ def _trace_hits(isect8, scene, rays, ids, valid, o, d, tmax, center, inv_scale, 
         status are not traced and their outputs are unspecified.
     """
     status = 0
-    vptr, rptr = valid.ctypes.data, rays.ctypes.data
     for b in range(0, len(o), LANES):
-        m = min(LANES, len(o) - b)
-        status |= _fill_packet(rays, ids, valid, o, d, tmax, b, m, center, inv_scale)
-        isect8(vptr, scene, rptr, 0)
+        bad, m = _trace_packet(isect8, scene, rays, ids, valid, o, d, tmax, b, center, inv_scale)
+        status |= bad
         for j in range(m):
             i = b + j
             hit = valid[j] != 0 and ids[GEOM_ID * LANES + j] != INVALID_ID
@@ -911,11 +913,9 @@ def _trace_occluded(occ8, scene, rays, ids, valid, o, d, tmax, center, inv_scale
     answers. Returns the status bits; rays with a bad status are not traced.
     """
     status = 0
-    vptr, rptr = valid.ctypes.data, rays.ctypes.data
     for b in range(0, len(o), LANES):
-        m = min(LANES, len(o) - b)
-        status |= _fill_packet(rays, ids, valid, o, d, tmax, b, m, center, inv_scale)
-        occ8(vptr, scene, rptr, 0)
+        bad, m = _trace_packet(occ8, scene, rays, ids, valid, o, d, tmax, b, center, inv_scale)
+        status |= bad
         for j in range(m):
             out[b + j] = valid[j] != 0 and rays[TFAR * LANES + j] < 0  # Embree sets -inf when blocked
     return status
