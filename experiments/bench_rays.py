@@ -8,8 +8,9 @@ one at a time; the wrapper pays for its float64 API (validation,
 normalization, the unit-scene transform, float64 normals and the
 float64/int64 outputs) but traces through Embree's 8-wide packets
 (:mod:`radiometry.embree`), so the ratio wrapper/raw weighs the one
-against the other and can exceed 1. Every figure is the median of several runs, raw and
-wrapper interleaved so that a change in machine load hits both alike.
+against the other and can exceed 1. Every figure is the median of several
+runs, raw and wrapper interleaved so that a change in machine load hits
+both alike.
 
 Usage: ``python -m experiments.bench_rays [--quick]``. :func:`run` returns
 the figures for the ``radiometry bench`` command.
