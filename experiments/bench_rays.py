@@ -149,7 +149,7 @@ def gil_released(scene, o32, d32) -> dict:
 
 def _unit(rc, points) -> np.ndarray:
     """World points in the caster's float32 unit scene."""
-    return ((np.asarray(points, dtype=np.float64) - rc.center) * (1.0 / rc.scale)).astype(np.float32)
+    return ((np.asarray(points, dtype=np.float64) - rc.origin) * (1.0 / rc.scale)).astype(np.float32)
 
 
 def _camera_rays(side):

@@ -1,18 +1,37 @@
 """Ray casting on triangle meshes: the lab's one wrapper of Embree (embreex).
 
 The public API is float64 in world units; Embree works in float32 on a
-copy of the scene shifted to its bounding-box centre and scaled to unit
-diagonal, so a scene modelled in millimetres or in kilometres traces alike.
-Everything a caller gets back that Embree computes only coarsely is redone
-in float64: geometric normals come from the float64 vertices and hit points
-from the barycentrics (:meth:`RayCaster.hit_points`).
+copy of the scene in a frame of its own: shifted so that its origin is the
+point of the scene's bounding box nearest the world origin (the world
+origin itself when the box contains it) and scaled to unit diagonal, so a
+scene modelled in millimetres or in kilometres traces alike. The shift
+never costs precision: ``|p_c - origin_c| <= |p_c|`` and ``<= extent_c``
+for every point of the box, so a point keeps the float32 precision of its
+own coordinates, ``2^-24 |p_c - origin_c|`` world units, at least that of
+float32 world coordinates, however large the scene around it (a frame
+centred on the box would put a small object near the origin ``2^-25 D``
+off, D the distance of a far-away object). Everything a caller gets back
+that Embree computes only coarsely is redone in float64: geometric normals
+come from the float64 vertices and hit points from the barycentrics
+(:meth:`RayCaster.hit_points`), so a hit point lies on the float64
+triangle to float64 rounding; only Embree's float32 copy of the triangle
+and of the rays differ from it, each by its own coordinates' rounding.
 
 Rays that start on a surface (shadow rays, visibility tests) must leave it
-without hitting it again; :meth:`RayCaster.spawn` moves their origins off
-the surface by a bound on the float32 error of the unit scene, in the style
-of Wächter and Binder (2019), and :meth:`RayCaster.visible` also stops a
-segment short of its target, by that bound plus a relative epsilon, so a
-target lying on a surface counts as visible.
+without hitting that copy again; :meth:`RayCaster.spawn` moves their
+origins off the surface by a bound on the point's own float32 error, in the
+style of Wächter and Binder (2019) and pbrt-v4's error bounds: 512
+half-ulps of its largest coordinate in Embree's frame, ``2^-15 max_c |p_c -
+origin_c|`` (rounding of the origin and of the vertices of triangles no
+larger than the point's distance from the frame origin, and Embree's
+float32 test on them, with a wide margin), plus one floor for the few
+triangles much larger than their distance from the frame origin (a ground
+plane through it), from each triangle's own coordinates along its normal
+(:func:`_large_triangle_floor`). Neither depends on the extent of the
+scene: a 1 m wall on a 2 km ground occludes as it does alone.
+:meth:`RayCaster.visible` also stops a segment short of its target, by that
+bound there plus a relative epsilon, so a target lying on a surface counts
+as visible.
 
 Embree is called through its C API (:mod:`radiometry.embree`, on the
 library embreex ships): one compiled kernel (:mod:`radiometry.jit`) per
@@ -59,14 +78,22 @@ from .validation import as_array, as_directions, as_vectors, describe, positive_
 
 __all__ = ["Hits", "RayCaster"]
 
-# Origin offset in units of the unit-diagonal scene, after Wächter & Binder
-# (2019): an absolute floor for points near the scene centre, where float32
-# ulps vanish, plus 2^-15 |p'| = 256 float32 ulps of the coordinate, which
-# covers the rounding of vertices and origins to float32 and the error of
-# Embree's float32 ray-triangle test with a wide margin. The floor equals
-# W&B's float_scale (1/65536), here relative to the scene diagonal.
-_OFFSET_ABS = 2.0**-16
+# Origin offset, after Wächter & Binder (2019): 2^-15 max_c |p_c - origin_c|,
+# 512 half-ulps of the point's largest coordinate in Embree's frame. It covers
+# the rounding of the origin (one half-ulp per coordinate), of the vertices
+# of every triangle no larger than its distance from the frame origin (the
+# same, at most twice over) and the few roundings of Embree's float32
+# ray-triangle test on those magnitudes, with a margin of ~10x that also
+# covers thin triangles and normals (vertex, user) tilted from the face's.
 _OFFSET_REL = 2.0**-15
+# A triangle's own bound along its normal, 32 half-ulps of its coordinates
+# there (:func:`_large_triangle_floor`): vertex and origin rounding and the
+# test's arithmetic, each a few half-ulps of those magnitudes (pbrt-v4 bounds
+# a triangle hit by gamma(7) of them).
+_TRIANGLE_REL = 2.0**-19
+# The least offset, in units of Embree's frame: an origin exactly at the frame
+# origin on a plane through it (no float32 error at all) still leaves it.
+_LEAST_OFFSET = 2.0**-64
 
 # A segment to a target also stops this fraction of its length short, like
 # pbrt's ShadowEpsilon (1e-4): the float32 ray's end is off by about 1e-7 of
@@ -144,11 +171,13 @@ class RayCaster:
 
     Attributes
     ----------
+    origin : (3,) float64
+        Origin of Embree's float32 frame, world units: the point of the
+        bounding box of the non-degenerate triangles nearest the world
+        origin (zeros when the box contains it, or for an empty scene).
     scale : float
-        Scene extent, the diagonal of the bounding box of the non-degenerate
-        triangles, world units (1 for an empty scene).
-    center : (3,) float64
-        Centre of that bounding box, world units.
+        World units per unit of that frame: the box's diagonal (1 for an
+        empty scene), so that a scene scaled by any factor is traced alike.
 
     Raises
     ------
@@ -171,13 +200,17 @@ class RayCaster:
         )
         if len(corners):
             lo, hi = corners.min(axis=0), corners.max(axis=0)
-            self.center = 0.5 * (lo + hi)
+            # The box's point nearest the world origin, not its centre: a
+            # far-away object then moves no point's float32 grid, and
+            # |p - origin| <= |p| keeps every point at least as precise as
+            # float32 world coordinates (and within the box's extent).
+            self.origin = np.clip(0.0, lo, hi)
             self.scale = float(np.linalg.norm(hi - lo))
         else:
-            self.center = np.zeros(3)
+            self.origin = np.zeros(3)
             self.scale = 1.0
         self._inv_scale = 1.0 / self.scale
-        self._offset_abs = _OFFSET_ABS * self.scale
+        self._least_offset = _LEAST_OFFSET * self.scale
 
         self._build_face_tables(parts)
         self._build_embree(parts, kept)
@@ -212,6 +245,7 @@ class RayCaster:
         # at shared edges and vertices slip between the triangles (12 vs 2
         # in 3900 such rays on an icosphere): no light leaks through seams.
         prims, geoms, normals, counts, unit_meshes = [], [], [], [], []
+        floor = 0.0
         for index, ((vertices, faces), keep) in enumerate(zip(parts, kept)):
             if not keep.any():
                 continue
@@ -219,11 +253,13 @@ class RayCaster:
             tri = faces[face_ids]
             used, local = np.unique(tri, return_inverse=True)
             unit = np.empty((len(used), 3), dtype=np.float32)
-            np.multiply(vertices[used] - self.center, self._inv_scale, out=unit, casting="same_kind")
+            np.multiply(vertices[used] - self.origin, self._inv_scale, out=unit, casting="same_kind")
             unit_meshes.append((unit, local.reshape(-1, 3)))
             v0, v1, v2 = vertices[tri[:, 0]], vertices[tri[:, 1]], vertices[tri[:, 2]]
             cross = np.cross(v1 - v0, v2 - v0)
             normals.append(cross / np.linalg.norm(cross, axis=1)[:, None])
+            floor = max(floor, _large_triangle_floor(v0 - self.origin, v1 - self.origin, v2 - self.origin,
+                                                     normals[-1]))
             prims.append(face_ids)
             geoms.append(np.full(len(face_ids), index))
             counts.append(len(face_ids))
@@ -232,6 +268,8 @@ class RayCaster:
         self._tri_prim = np.concatenate(prims + [[-1]]).astype(np.int64)
         self._tri_geom = np.concatenate(geoms + [[-1]]).astype(np.int64)
         self._tri_ng = np.concatenate(normals + [np.zeros((1, 3))])
+        # What the offset kernels take after the points: frame origin, floor, least offset.
+        self._offset_args = (self.origin, floor, self._least_offset)
 
     # ------------------------------------------------------------------
     # queries
@@ -267,7 +305,7 @@ class RayCaster:
         def work(s):
             status = _trace_hits(
                 embree.INTERSECT8, self._embree.handle, *embree.packet(), o[s], d[s],
-                tmax if len(tmax) == 1 else tmax[s], self.center, self._inv_scale, self.scale, self._emb_base,
+                tmax if len(tmax) == 1 else tmax[s], self.origin, self._inv_scale, self.scale, self._emb_base,
                 self._tri_prim, self._tri_geom, self._tri_ng,
                 hits.t[s], hits.prim[s], hits.geom[s], hits.u[s], hits.v[s], hits.ng[s],
             )
@@ -306,7 +344,7 @@ class RayCaster:
         def work(s):
             status = _trace_occluded(
                 embree.OCCLUDED8, self._embree.handle, *embree.packet(), o[s], d[s],
-                tmax if len(tmax) == 1 else tmax[s], self.center, self._inv_scale, out[s],
+                tmax if len(tmax) == 1 else tmax[s], self.origin, self._inv_scale, out[s],
             )
             self._ray_error(status, o[s], d[s])
 
@@ -371,8 +409,12 @@ class RayCaster:
 
         Each point moves along ``+ng`` or ``-ng``, whichever side
         ``directions`` points into (``+ng`` when tangent), by
-        ``scale * 2^-16 + 2^-15 * max|p - center|``: a bound on the float32
-        error of the unit scene Embree traces, after Wächter and Binder.
+        ``2^-15 max_c |p_c - origin_c| + floor``: a bound on the point's
+        float32 error in the frame Embree traces, after Wächter and Binder,
+        where ``floor`` covers triangles much larger than their distance
+        from ``origin`` (zero unless one passes near it, and only along
+        its normal: a flat ground through the origin adds nothing). Neither
+        term depends on the scene's extent.
 
         Parameters
         ----------
@@ -408,8 +450,8 @@ class RayCaster:
         """Whether the segment from each surface point to its target is clear.
 
         The segment starts at the offset origin (:meth:`spawn`) and stops
-        short of the target by ``scale * 2^-16 + 2^-15 max|q - center|``, the
-        float32 error bound there, plus ``2^-13 |q - o|`` (pbrt's shadow
+        short of the target by the float32 error bound there (as
+        :meth:`spawn`'s at the target), plus ``2^-13 |q - o|`` (pbrt's shadow
         epsilon), so a target on a surface (a light on a wall, a point seen
         by a camera) is visible as long as that surface is not seen at a
         grazing angle below about 1e-3 rad. The price is that an occluder
@@ -534,7 +576,7 @@ class RayCaster:
         """Raise for origins not finite or beyond float32 range of the unit scene."""
         as_vectors(name, o)
         raise ValueError(
-            f"{name} must lie within float32 range of the scene, |p - center| < "
+            f"{name} must lie within float32 range of the scene, |p - origin| < "
             f"{_F32_MAX * self.scale:g}, got {describe(o)}"
         )
 
@@ -544,7 +586,7 @@ class RayCaster:
         out = np.empty_like(p)
 
         def work(s):
-            _offset_origins(p[s], n[s], d[s], self.center, self._offset_abs, out[s])
+            _offset_origins(p[s], n[s], d[s], *self._offset_args, out[s])
 
         self._map(work, len(p))
         return out
@@ -557,9 +599,9 @@ class RayCaster:
         def work(s):
             ps, ns, ws = p[s], n[s], w[s]
             if not _trace_shadow(embree.OCCLUDED8, self._embree.handle, *embree.packet(), ps, ns, ws, segment,
-                                 self.center, self._offset_abs, self._inv_scale, out[s]):
+                                 *self._offset_args, self._inv_scale, out[s]):
                 o = np.empty_like(ps)
-                _offset_origins(ps, ns, ws - ps if segment else ws, self.center, self._offset_abs, o)
+                _offset_origins(ps, ns, ws - ps if segment else ws, *self._offset_args, o)
                 self._origin_error("points", o)
 
         self._map(work, len(p))
@@ -742,6 +784,39 @@ def _nondegenerate(vertices, faces) -> np.ndarray:
     return area2 > _DEGENERATE_SIN * np.linalg.norm(e1, axis=1) * np.linalg.norm(e2, axis=1)
 
 
+def _large_triangle_floor(a, b, c, normals) -> float:
+    """Offset floor for triangles much larger than their distance from the frame origin, world units.
+
+    A point ``p`` on a triangle needs ``2^-19 sum_c |n_c| max_i |v_ic|``
+    (:data:`_TRIANGLE_REL`: the triangle's float32 error along its unit
+    normal ``n``, from its vertices' coordinates ``v_ic`` in the frame),
+    and the point's own bound already gives ``2^-15 max_c |p_c| >= 2^-15
+    g``, with ``g`` the frame origin's max-norm distance from the
+    triangle's bounding box. The floor is the largest shortfall over the
+    triangles, so every point on every triangle is covered. It is zero
+    unless a triangle passes within ~1/8 of its size of the frame origin:
+    far-away objects add nothing, and a flat ground through the origin adds
+    nothing either, its coordinates along its normal being ~0.
+
+    Parameters
+    ----------
+    a, b, c : (T, 3) float64
+        The triangles' vertices relative to the frame origin, world units.
+    normals : (T, 3) float64
+        Their unit normals.
+
+    Returns
+    -------
+    float
+        The floor, ``>= 0``, world units.
+    """
+    reach = np.maximum(np.maximum(np.abs(a), np.abs(b)), np.abs(c))
+    along = np.einsum("ij,ij->i", np.abs(normals), reach)
+    lo, hi = np.minimum(np.minimum(a, b), c), np.maximum(np.maximum(a, b), c)
+    gap = np.maximum(np.maximum(lo, -hi), 0.0).max(axis=1)
+    return float(np.max(_TRIANGLE_REL * along - _OFFSET_REL * gap, initial=0.0))
+
+
 # ----------------------------------------------------------------------
 # kernels: each builds float32 rays of the unit scene from the float64
 # inputs, traces them in packets of LANES with Embree and stores float64
@@ -755,21 +830,21 @@ _BAD_UV = 2
 
 
 @kernel(inline="always")
-def _unit_point(x, y, z, center, inv_scale):
+def _unit_point(x, y, z, origin, inv_scale):
     """World point -> float32 point of the unit scene: ``(ok, x32, y32, z32)``.
 
-    Each coordinate ``(x - center) * inv_scale`` is computed in float64 and
+    Each coordinate ``(x - origin) * inv_scale`` is computed in float64 and
     rounded once; ``ok`` is False if one is non-finite in float32 (the point
     was non-finite, or too far for float32).
     """
-    x32 = np.float32((x - center[0]) * inv_scale)
-    y32 = np.float32((y - center[1]) * inv_scale)
-    z32 = np.float32((z - center[2]) * inv_scale)
+    x32 = np.float32((x - origin[0]) * inv_scale)
+    y32 = np.float32((y - origin[1]) * inv_scale)
+    z32 = np.float32((z - origin[2]) * inv_scale)
     return abs(x32) <= _F32_MAX and abs(y32) <= _F32_MAX and abs(z32) <= _F32_MAX, x32, y32, z32
 
 
 @kernel(inline="always")
-def _unit_ray(o, d, i, center, inv_scale):
+def _unit_ray(o, d, i, origin, inv_scale):
     """World ray ``i`` -> float32 ray of the unit scene, validated on the way.
 
     Parameters
@@ -779,8 +854,8 @@ def _unit_ray(o, d, i, center, inv_scale):
         not validated.
     i : int
         Row.
-    center : (3,) float64
-        Scene centre, world units.
+    origin : (3,) float64
+        Origin of Embree's frame, world units.
     inv_scale : float
         1 / scene diagonal, 1 / world units.
 
@@ -791,10 +866,10 @@ def _unit_ray(o, d, i, center, inv_scale):
         or too far for float32: the test on the float32 result catches
         both), plus ``_BAD_DIRECTION`` if the direction is non-finite or zero.
     ox, oy, oz, dx, dy, dz : float32
-        ``(o - center) * inv_scale`` and ``d / |d|``, each computed in
+        ``(o - origin) * inv_scale`` and ``d / |d|``, each computed in
         float64 and rounded once.
     """
-    ok, ox, oy, oz = _unit_point(o[i, 0], o[i, 1], o[i, 2], center, inv_scale)
+    ok, ox, oy, oz = _unit_point(o[i, 0], o[i, 1], o[i, 2], origin, inv_scale)
     status = 0 if ok else _BAD_ORIGIN
     x, y, z = d[i, 0], d[i, 1], d[i, 2]
     n2 = x * x + y * y + z * z
@@ -832,7 +907,7 @@ def _set_ray(rays, ids, valid, j, ox, oy, oz, dx, dy, dz, tfar):
 
 
 @kernel(inline="always")
-def _trace_packet(query8, scene, rays, ids, valid, o, d, tmax, b, center, inv_scale):
+def _trace_packet(query8, scene, rays, ids, valid, o, d, tmax, b, origin, inv_scale):
     """Trace rays ``b .. b+m-1`` (:func:`_unit_ray`, limits ``tmax``) in a packet's first ``m`` lanes.
 
     ``query8`` is :data:`radiometry.embree.INTERSECT8` or
@@ -846,7 +921,7 @@ def _trace_packet(query8, scene, rays, ids, valid, o, d, tmax, b, center, inv_sc
     for j in range(LANES):
         valid[j] = 0
         if j < m:
-            bad, ox, oy, oz, dx, dy, dz = _unit_ray(o, d, b + j, center, inv_scale)
+            bad, ox, oy, oz, dx, dy, dz = _unit_ray(o, d, b + j, origin, inv_scale)
             status |= bad
             if bad == 0:
                 _set_ray(rays, ids, valid, j, ox, oy, oz, dx, dy, dz, np.float32(tmax[(b + j) * step] * inv_scale))
@@ -855,7 +930,7 @@ def _trace_packet(query8, scene, rays, ids, valid, o, d, tmax, b, center, inv_sc
 
 
 @kernel
-def _trace_hits(isect8, scene, rays, ids, valid, o, d, tmax, center, inv_scale, scale,
+def _trace_hits(isect8, scene, rays, ids, valid, o, d, tmax, origin, inv_scale, scale,
                 emb_base, tri_prim, tri_geom, tri_ng, t, prim, geom, u64, v64, ng):
     """Closest hits of world rays, as the float64 :class:`Hits` fields.
 
@@ -869,8 +944,8 @@ def _trace_hits(isect8, scene, rays, ids, valid, o, d, tmax, center, inv_scale, 
     tmax : (n,) or (1,) float64
         Limits, world units, validated; a single value serves every ray.
         A finite limit beyond float32 range in the unit scene becomes inf.
-    center, inv_scale, scale
-        Scene centre, world units, 1 / diagonal and diagonal.
+    origin, inv_scale, scale
+        Origin of Embree's frame, world units, and 1 / its scale and its scale.
     emb_base, tri_prim, tri_geom, tri_ng
         The tables of :meth:`RayCaster._build_embree`; a miss reaches their
         sentinel row through the padding of ``emb_base``.
@@ -887,7 +962,7 @@ def _trace_hits(isect8, scene, rays, ids, valid, o, d, tmax, center, inv_scale, 
     """
     status = 0
     for b in range(0, len(o), LANES):
-        bad, m = _trace_packet(isect8, scene, rays, ids, valid, o, d, tmax, b, center, inv_scale)
+        bad, m = _trace_packet(isect8, scene, rays, ids, valid, o, d, tmax, b, origin, inv_scale)
         status |= bad
         for j in range(m):
             i = b + j
@@ -905,7 +980,7 @@ def _trace_hits(isect8, scene, rays, ids, valid, o, d, tmax, center, inv_scale, 
 
 
 @kernel
-def _trace_occluded(occ8, scene, rays, ids, valid, o, d, tmax, center, inv_scale, out):
+def _trace_occluded(occ8, scene, rays, ids, valid, o, d, tmax, origin, inv_scale, out):
     """Whether a surface lies on each world ray within its limit.
 
     Arguments as :func:`_trace_hits` (``occ8`` is
@@ -914,7 +989,7 @@ def _trace_occluded(occ8, scene, rays, ids, valid, o, d, tmax, center, inv_scale
     """
     status = 0
     for b in range(0, len(o), LANES):
-        bad, m = _trace_packet(occ8, scene, rays, ids, valid, o, d, tmax, b, center, inv_scale)
+        bad, m = _trace_packet(occ8, scene, rays, ids, valid, o, d, tmax, b, origin, inv_scale)
         status |= bad
         for j in range(m):
             out[b + j] = valid[j] != 0 and rays[TFAR * LANES + j] < 0  # Embree sets -inf when blocked
@@ -961,35 +1036,45 @@ def _hit_points(geom, prim, u, v, face_counts, face_base, faces, vertices, out):
     return status
 
 
-@kernel
-def _offset_row(p, n, i, side, center, offset_abs):
-    """Point ``p[i]`` moved off its surface along ``n[i]``, or ``-n[i]`` where ``side < 0``.
+@kernel(inline="always")
+def _error_bound(x, y, z, origin, floor, least):
+    """Bound on the float32 error at world point ``(x, y, z)`` in Embree's frame, world units.
 
-    The offset ``offset_abs + 2^-15 max|p - center|`` bounds the float32
-    error of the unit scene, after Wächter and Binder (2019).
+    ``2^-15 max_c |x_c - origin_c| + floor``, at least ``least``: the
+    point's own error (see :data:`_OFFSET_REL`) plus the caster's floor
+    for large triangles (:func:`_large_triangle_floor`), after Wächter and
+    Binder (2019). The least offset is a maximum, not a term, so it leaves
+    every other bound's bits alone.
+    """
+    big = max(abs(x - origin[0]), abs(y - origin[1]), abs(z - origin[2]))
+    return max(floor + _OFFSET_REL * big, least)
+
+
+@kernel
+def _offset_row(p, n, i, side, origin, floor, least):
+    """Point ``p[i]`` moved off its surface along ``n[i]``, or ``-n[i]`` where ``side < 0``, by :func:`_error_bound`.
 
     Returns
     -------
     (float, float, float)
         The moved point, world units.
     """
-    big = max(abs(p[i, 0] - center[0]), abs(p[i, 1] - center[1]), abs(p[i, 2] - center[2]))
-    delta = offset_abs + _OFFSET_REL * big
+    delta = _error_bound(p[i, 0], p[i, 1], p[i, 2], origin, floor, least)
     if side < 0:
         delta = -delta
     return p[i, 0] + delta * n[i, 0], p[i, 1] + delta * n[i, 1], p[i, 2] + delta * n[i, 2]
 
 
 @kernel
-def _offset_origins(p, n, d, center, offset_abs, out):
+def _offset_origins(p, n, d, origin, floor, least, out):
     """:meth:`RayCaster.spawn`: ``p``, ``n`` (unit), ``d`` (n, 3) float64 -> ``out`` (n, 3)."""
     for i in range(len(p)):
         side = n[i, 0] * d[i, 0] + n[i, 1] * d[i, 1] + n[i, 2] * d[i, 2]
-        out[i, 0], out[i, 1], out[i, 2] = _offset_row(p, n, i, side, center, offset_abs)
+        out[i, 0], out[i, 1], out[i, 2] = _offset_row(p, n, i, side, origin, floor, least)
 
 
 @kernel(inline="always")
-def _shadow_ray(p, n, w, i, segment, center, offset_abs, inv_scale):
+def _shadow_ray(p, n, w, i, segment, origin, floor, least, inv_scale):
     """Float32 shadow ray ``i`` of the unit scene from a surface point.
 
     Parameters
@@ -1002,8 +1087,9 @@ def _shadow_ray(p, n, w, i, segment, center, offset_abs, inv_scale):
     segment : bool
         Ray to a target (:meth:`RayCaster.visible`) or along a direction
         (:meth:`RayCaster.visible_dirs`).
-    center, offset_abs, inv_scale
-        Scene centre and offset floor, world units, and 1 / diagonal.
+    origin, floor, least, inv_scale
+        Origin of Embree's frame, the offset's floor and its least value
+        (:func:`_error_bound`), world units, and 1 / the frame's scale.
 
     Returns
     -------
@@ -1021,21 +1107,20 @@ def _shadow_ray(p, n, w, i, segment, center, offset_abs, inv_scale):
     # after a shared head, numba's loop over rows ran 5x slower.
     if not segment:
         sx, sy, sz = w[i, 0], w[i, 1], w[i, 2]
-        ox, oy, oz = _offset_row(p, n, i, n[i, 0] * sx + n[i, 1] * sy + n[i, 2] * sz, center, offset_abs)
-        ok, x32, y32, z32 = _unit_point(ox, oy, oz, center, inv_scale)
+        ox, oy, oz = _offset_row(p, n, i, n[i, 0] * sx + n[i, 1] * sy + n[i, 2] * sz, origin, floor, least)
+        ok, x32, y32, z32 = _unit_point(ox, oy, oz, origin, inv_scale)
         return ok, x32, y32, z32, np.float32(sx), np.float32(sy), np.float32(sz), np.float32(np.inf), False
     qx, qy, qz = w[i, 0], w[i, 1], w[i, 2]
     side = n[i, 0] * (qx - p[i, 0]) + n[i, 1] * (qy - p[i, 1]) + n[i, 2] * (qz - p[i, 2])
-    ox, oy, oz = _offset_row(p, n, i, side, center, offset_abs)
+    ox, oy, oz = _offset_row(p, n, i, side, origin, floor, least)
     sx, sy, sz = qx - ox, qy - oy, qz - oz
     dist = math.sqrt(sx * sx + sy * sy + sz * sz)
-    big = max(abs(qx - center[0]), abs(qy - center[1]), abs(qz - center[2]))
-    limit = max(dist - (offset_abs + _OFFSET_REL * big + _SHADOW_EPS * dist), 0.0)
+    limit = max(dist - (_error_bound(qx, qy, qz, origin, floor, least) + _SHADOW_EPS * dist), 0.0)
     if dist == 0:
         # The target sits exactly at the offset origin: the segment is
         # empty and any unit direction serves.
         sx, sy, sz, dist = n[i, 0], n[i, 1], n[i, 2], 1.0
-    ok, x32, y32, z32 = _unit_point(ox, oy, oz, center, inv_scale)
+    ok, x32, y32, z32 = _unit_point(ox, oy, oz, origin, inv_scale)
     # A segment shorter than the error bound has nothing in it, even where
     # a surface passes through its origin.
     return (ok, x32, y32, z32, np.float32(sx / dist), np.float32(sy / dist), np.float32(sz / dist),
@@ -1043,7 +1128,7 @@ def _shadow_ray(p, n, w, i, segment, center, offset_abs, inv_scale):
 
 
 @kernel
-def _trace_shadow(occ8, scene, rays, ids, valid, p, n, w, segment, center, offset_abs, inv_scale, clear):
+def _trace_shadow(occ8, scene, rays, ids, valid, p, n, w, segment, origin, floor, least, inv_scale, clear):
     """Whether each shadow ray from a surface point is unblocked (see :func:`_shadow_ray`).
 
     ``occ8``, ``scene``, ``rays``, ``ids``, ``valid`` as in
@@ -1059,7 +1144,7 @@ def _trace_shadow(occ8, scene, rays, ids, valid, p, n, w, segment, center, offse
             valid[j] = 0
             if j < m:
                 good, ox, oy, oz, dx, dy, dz, tfar, empty = _shadow_ray(
-                    p, n, w, b + j, segment, center, offset_abs, inv_scale
+                    p, n, w, b + j, segment, origin, floor, least, inv_scale
                 )
                 ok = ok and good
                 clear[b + j] = empty

@@ -153,17 +153,19 @@ def case(name: str):
              {"mesh": "box", "extents": [WALL_T, 2 * WALL_Y, WALL_H], "material": "m", "name": "wall",
               "translate": [WALL_D + WALL_T / 2, 0.0, WALL_H / 2]}]), base_dir=here)
         e = np.full(3, np.pi - wall_occlusion(WALL_H, WALL_D, WALL_Y))
-        # Shadow rays start about 2^-16 scene diagonals (5e-4 here) above the
-        # ground (rays.py), which lowers the wall's top as seen from the point
-        # by that much and raises the visible fraction by sin ψ cos² ψ ε / (2 d)
-        # ~ 1e-4; 2e-4 bounds it.
+        # A shadow ray starting ε above the ground lowers the wall's top as
+        # seen from the point by ε and raises the visible fraction by
+        # sin ψ cos² ψ ε / (2 d); 2e-4 bounds it up to ε ~ 1e-3. Here ε is
+        # rays.py's least offset (~1e-18): the point is at the float32
+        # frame's origin and every face is axis-aligned.
         return scene, np.zeros(3), z, KD * e / np.pi, e, np.full(3, KD * 2e-4)
     if name == "bowl":
         scene = parse_scene(_doc(
             [{"type": "dome", "radiance": 1.0}],
             [{"mesh": "bowl", "segments": BOWL_SEGMENTS, "rings": BOWL_RINGS, "material": "m"}]), base_dir=here)
         e = np.full(3, polygon_opening(BOWL_SEGMENTS))
-        # The same spawn offset (~6e-5) lowers the rim by as much: ~3e-5 of E.
+        # The spawn offset (2^-15 of the point's coordinates, 3e-5) lowers the
+        # rim by as much: ~1.5e-5 of E.
         return scene, np.array([0.0, 0.0, -1.0]), z, KD * e / np.pi, e, np.full(3, KD * 1e-4)
     raise KeyError(name)
 

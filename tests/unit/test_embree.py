@@ -22,14 +22,14 @@ def _oracle(rc, meshes):
     """embreex's robust scene of the caster's float32 unit scene."""
     scene = rtcore_scene.EmbreeScene(robust=True)
     for vertices, faces in meshes:
-        unit = ((np.asarray(vertices, dtype=float) - rc.center) * rc._inv_scale).astype(np.float32)
+        unit = ((np.asarray(vertices, dtype=float) - rc.origin) * rc._inv_scale).astype(np.float32)
         TriangleMesh(scene, unit, np.asarray(faces, dtype=np.int32))
     return scene
 
 
 def _unit_rays(rc, o, d):
     """The float32 rays of the unit scene, computed as the kernels do."""
-    o32 = ((o - rc.center) * rc._inv_scale).astype(np.float32)
+    o32 = ((o - rc.origin) * rc._inv_scale).astype(np.float32)
     norm = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2])
     return o32, (d / norm[:, None]).astype(np.float32)
 

@@ -149,9 +149,12 @@ def test_several_meshes_and_trimesh_input():
     np.testing.assert_array_equal(h.geom, [0, 2, -1])
     np.testing.assert_allclose(h.t[:2], 2, atol=1e-2)
     np.testing.assert_allclose(rc.hit_points(h)[1], [5, 0, -1], atol=1e-2)
-    # scale and center: the bounding box of both spheres
-    np.testing.assert_allclose(rc.center, [2.5, 0, 0])
+    # The frame of both spheres' bounding box [-1, 6] x [-1, 1]^2: it holds the
+    # world origin, which stays the frame's origin; the scale is its diagonal.
+    np.testing.assert_array_equal(rc.origin, [0, 0, 0])
     np.testing.assert_allclose(rc.scale, np.linalg.norm([7, 2, 2]))
+    far = RayCaster([moved])  # [4, 6] x [-1, 1]^2: its point nearest the world origin
+    np.testing.assert_allclose(far.origin, [4, 0, 0])
 
 
 def test_degenerate_triangles_are_ignored_but_indices_kept():
@@ -233,16 +236,28 @@ def test_visibility_is_the_same_at_every_scale_and_place():
         rng = np.random.default_rng(7)
         v, f = box(3.0, inward=True)
         sphere_v, sphere_f = icosphere(3)
-        rc = RayCaster([(v * scale + shift, f), (sphere_v * scale + shift, sphere_f)])
-        h = rc.intersect(2 * scale * sphere_dirs(rng, 20_000) + shift, sphere_dirs(rng, 20_000))
+        meshes = [(v * scale + shift, f), (sphere_v * scale + shift, sphere_f)]
+        rc = RayCaster(meshes)
+        o, d = 2 * scale * sphere_dirs(rng, 20_000) + shift, sphere_dirs(rng, 20_000)
+        h = rc.intersect(o, d)
         p, ng = rc.hit_points(h), h.ng
         lights = scale * rng.uniform(-2.9, 2.9, (len(p), 3)) + shift
+        # float64 distance to the plane of the triangle hit, and the float32
+        # error bound of t: 16 half-ulps of the coordinates in Embree's frame
+        # (within the room's box, 6 * scale in max-norm), over the cosine.
+        tri = np.stack([meshes[g][0][meshes[g][1][k]] for g, k in zip(h.geom, h.prim)])
+        cos = np.abs(np.einsum("ij,ij->i", ng, d))
+        exact = np.einsum("ij,ij->i", ng, tri[:, 0] - o) / np.einsum("ij,ij->i", ng, d)
+        np.testing.assert_array_less(np.abs(h.t - exact), 2.0**-20 * 6 * scale / cos)
         results.append((h.prim, h.geom, rc.visible(p, ng, lights), h.t / scale))
-    for prim, geom, vis, t in results[1:]:
+    for prim, geom, vis, _ in results[1:]:
         np.testing.assert_array_equal(prim, results[0][0])
         np.testing.assert_array_equal(geom, results[0][1])
         np.testing.assert_array_equal(vis, results[0][2])
-        np.testing.assert_allclose(t, results[0][3], rtol=1e-6)  # float32 t
+    # At the origin the room is traced in the same unit frame at every scale:
+    # the same float32 t. The shifted room's frame starts at its corner.
+    for _, _, _, t in results[1:3]:
+        np.testing.assert_allclose(t, results[0][3], rtol=1e-6)
     assert 0.05 < results[0][2].mean() < 0.95  # the sphere shadows part of the room
 
 
@@ -290,9 +305,13 @@ def test_spawn_moves_toward_the_side_of_the_direction():
     o = rc.spawn(p, ng, d)
     assert o[0, 2] > 0 and o[1, 2] < 0 and o[2, 2] > 0
     np.testing.assert_array_equal(o[:, :2], 0)
-    # Proportional to the scene size.
+    # Away from the frame origin, 2^-15 of the point's largest coordinate,
+    # on this quad as on one 10^4 times larger (the offset is the point's,
+    # not the scene's).
+    p[:, 0] = 3.0
     big = RayCaster([(quad()[0] * 1e4, quad()[1])])
-    np.testing.assert_allclose(big.spawn(p, ng, d), o * 1e4, rtol=1e-12)
+    np.testing.assert_array_equal(big.spawn(p, ng, d), rc.spawn(p, ng, d))
+    np.testing.assert_array_equal(rc.spawn(p, ng, d)[:, 2], [3 * 2.0**-15, -3 * 2.0**-15, 3 * 2.0**-15])
 
 
 # ----------------------------------------------------------------------
