@@ -24,21 +24,12 @@ from radiometry.scene import parse_scene
 
 # The probe point on the ground beside the wall, its distance from the wall.
 GAP = 0.05
-# Wall: the plane x = 0, -1 <= y <= 1, 0 <= z <= 1 (height 1, length 2).
-WALL = np.array([[0.0, -1, 0], [0, 1, 0], [0, 1, 1], [0, -1, 1]])
-WALL_OBJECT = """
-[[objects]]
-name = "wall"
-mesh = "plane"
-material = "white"
-scale = [0.5, 1, 1]
-rotate = [0, 90, 0]
-translate = [0, 0, 0.5]
-"""
 # Extents of the scene: ground half-sizes (the ground alone sets them), and
-# the same 10-long ground with a cube of that size 10x its size below it,
-# which no ray from above the ground can reach.
+# the same ground of half-size 10 with a cube of that edge 10 edges below
+# it, which no ray from above the ground can reach.
 EXTENTS = [10.0, 1e2, 1e3, 1e4, 1e5, 1e6]
+# Half-lengths of the wall itself (the issue's case: a wall 100 .. 10^5 long).
+WALL_HALF_LENGTHS = [50.0, 500.0, 5e3, 5e4]
 SAMPLES = 1 << 16
 SEED = 17
 ALPHA = 1e-3  # family-wise significance of the probe comparisons, Sidak-corrected below
@@ -46,6 +37,16 @@ ALPHA = 1e-3  # family-wise significance of the probe comparisons, Sidak-correct
 
 def parse(text: str):
     return parse_scene(tomllib.loads(text), base_dir=Path("."))
+
+
+def wall(half_length: float = 1.0) -> str:
+    """The wall: the plane x = 0, |y| <= half_length, 0 <= z <= 1 (height 1), two-sided."""
+    return (f'\n[[objects]]\nname = "wall"\nmesh = "plane"\nmaterial = "white"\nscale = [0.5, {half_length}, 1]\n'
+            "rotate = [0, 90, 0]\ntranslate = [0, 0, 0.5]\n")
+
+
+def wall_polygon(half_length: float = 1.0) -> np.ndarray:
+    return np.array([[0.0, -half_length, 0], [0, half_length, 0], [0, half_length, 1], [0, -half_length, 1]])
 
 
 def ground(half: float) -> str:
@@ -68,10 +69,14 @@ def polygon_form_factor(p, n, polygon) -> float:
 
     Lambert's closed form: ``F = |sum_i gamma_i n . u_i| / (2 pi)``, with
     ``gamma_i`` the angle that edge ``(V_i, V_i+1)`` subtends at ``p`` and
-    ``u_i`` the unit normal of the plane through ``p`` and that edge
-    (Howell, *A Catalog of Radiation Heat Transfer Configuration Factors*,
-    factor B-6; Baum et al. 1989). Valid for a polygon wholly above the
-    tangent plane at ``p``.
+    ``u_i`` the unit normal of the plane through ``p`` and that edge. Valid
+    for a polygon wholly above the tangent plane at ``p``.
+
+    References
+    ----------
+    .. [1] D. R. Baum, H. E. Rushmeier, J. M. Winget, "Improving Radiosity
+       Solutions Through the Use of Analytically Determined Form-Factors",
+       SIGGRAPH 1989.
     """
     r = np.asarray(polygon, dtype=float) - p
     total = 0.0
@@ -90,26 +95,27 @@ def z_critical(tests: int) -> float:
 
 @pytest.fixture(scope="module")
 def dome_irradiance():
-    """Irradiance (mean, standard error) beside the wall, per scene, cosine-sampled."""
-    at, normal = [GAP, 0.0, 0.0], [0.0, 0.0, 1.0]
-    scenes = {("ground", e): ground(e) for e in EXTENTS}
-    scenes.update({("far cube", e): ground(10.0) + far_cube(e) for e in EXTENTS[1:]})
+    """Irradiance beside the wall per scene, cosine-sampled: ``{key: (mean, stderr, closed form)}``."""
+    at, normal = np.array([GAP, 0.0, 0.0]), np.array([0.0, 0.0, 1.0])
+    scenes = {("ground", e): (ground(e), 1.0) for e in EXTENTS}
+    scenes.update({("far cube", e): (ground(10.0) + far_cube(e), 1.0) for e in EXTENTS[1:]})
+    scenes.update({("wall half-length", h): (ground(10.0), h) for h in WALL_HALF_LENGTHS})
     out = {}
-    for key, objects in scenes.items():
-        result = probe(parse(dome_scene(objects + WALL_OBJECT)), at, normal, samples=SAMPLES,
+    for key, (objects, half_length) in scenes.items():
+        result = probe(parse(dome_scene(objects + wall(half_length))), at, normal, samples=SAMPLES,
                        estimator="cosine", sampler="independent", seed=SEED)
-        out[key] = (result["irradiance"][0], result["irradiance_stderr"][0])
+        # Under a uniform dome of radiance 1: pi (1 - F), F the wall's form factor.
+        expected = np.pi * (1.0 - polygon_form_factor(at, normal, wall_polygon(half_length)))
+        out[key] = (result["irradiance"][0], result["irradiance_stderr"][0], expected)
     return out
 
 
 def test_the_wall_occludes_the_dome_as_its_closed_form_says_at_every_scene_extent(dome_irradiance):
-    # Under a uniform dome of radiance 1 the irradiance beside the wall is
-    # pi (1 - F), F the wall's form factor from the probe point. Seed 17,
-    # 2^16 samples per scene, family-wise significance 1e-3 (Sidak).
-    expected = np.pi * (1.0 - polygon_form_factor(np.array([GAP, 0, 0]), np.array([0, 0, 1.0]), WALL))
-    assert 0.3 < 1 - expected / np.pi < 0.5  # a deep contact shadow: the wall hides 30-50 % of the dome
+    # Seed 17, 2^16 samples per scene, family-wise significance 1e-3 (Sidak).
     z = z_critical(len(dome_irradiance))
-    for key, (mean, stderr) in dome_irradiance.items():
+    for key, (mean, stderr, expected) in dome_irradiance.items():
+        # A deep contact shadow: the wall hides 45-50 % of the dome.
+        assert 0.45 < 1 - expected / np.pi < 0.5
         assert stderr > 0
         assert abs(mean - expected) < z * stderr, (
             f"{key}: irradiance {mean:.5f} +- {stderr:.5f}, closed form {expected:.5f}")
@@ -119,15 +125,16 @@ def test_the_same_occlusion_whatever_lies_far_away(dome_irradiance):
     # The same seed draws the same directions in every scene, so the
     # estimates differ only where a ray grazing the wall's edge changes its
     # answer with the float32 rounding: far inside their standard error.
-    alone, stderr = dome_irradiance[("ground", 10.0)]
-    for key, (mean, _) in dome_irradiance.items():
-        assert abs(mean - alone) < 0.1 * stderr, f"{key}: {mean} vs {alone} alone"
+    alone, stderr, _ = dome_irradiance[("ground", 10.0)]
+    for key, (mean, _, _) in dome_irradiance.items():
+        if key[0] != "wall half-length":  # a longer wall hides more of the dome
+            assert abs(mean - alone) < 0.1 * stderr, f"{key}: {mean} vs {alone} alone"
 
 
 def test_offsets_are_the_points_own_whatever_the_extent():
     # The origin moved off a point of the wall's side is the same alone and
     # beside a ground 10^6 long: 2^-15 of the point's largest coordinate.
-    wall = (WALL, np.array([[0, 1, 2], [0, 2, 3]]))
+    wall = (wall_polygon(), np.array([[0, 1, 2], [0, 2, 3]]))
     big_ground = (np.array([[-1e6, -1e6, 0], [1e6, -1e6, 0], [1e6, 1e6, 0], [-1e6, 1e6, 0]]),
                   np.array([[0, 1, 2], [0, 2, 3]]))
     p, n, d = np.array([[0.0, 0.25, 0.5]]), np.array([[1.0, 0, 0]]), np.array([[1.0, 0, 1]])
