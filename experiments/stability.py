@@ -50,6 +50,8 @@ PRESETS = {
 }
 EPS = 2.0 ** -53
 REFERENCE_MIN_Z = 1e-100
+# The right end of the precision figure's error axis (larger errors are drawn at it, labelled with their value).
+_ERR_MAX = 30.0
 # A float64 result is "backward stable" when its error is within this many error floors (hardcases.error_floor).
 STABLE_FACTOR = 16.0
 COUNT_LABELS = {
@@ -177,16 +179,14 @@ def _closed_forms(seed) -> list[dict]:
         ks = np.asarray(b.ks, dtype=np.float64)
         truth = np.where(up.reshape((-1,) + (1,) * ks.ndim), np.broadcast_to(ks, (len(d),) + ks.shape), 0.0)
         s = b.sample(d, np.full((len(d), 3), 0.5))
-        weight = np.asarray(s.weight, dtype=np.float64)
-        # z = 1e-300: the mirror direction's 1/cos would overflow, so the lab's rule makes it invalid (weight 0).
-        for what, got, mask in (("albedo() closed form", np.asarray(b.albedo(d), dtype=np.float64), up),
-                                ("checks.albedo (one exact sample)", np.asarray(checks.albedo(b, d, seed=seed).albedo, dtype=np.float64), up),
-                                ("sample().weight", weight, d[:, 2] > 1e-300)):
-            t = np.where(mask.reshape((-1,) + (1,) * ks.ndim), truth, 0.0)
-            rel = hardcases.relative_error(got, t, tiny=1e-300)
+        # The delta lobe's weight (ks / cos θ) cos θ / 1 is ks exactly at every cos θ > 0, z = 1e-300
+        # included: the truth is the physics, not the model's own horizon rule.
+        for what, got in (("albedo() closed form", b.albedo(d)),
+                          ("checks.albedo (one exact sample)", checks.albedo(b, d, seed=seed).albedo),
+                          ("sample().weight", s.weight)):
+            rel = hardcases.relative_error(np.asarray(got, dtype=np.float64), truth, tiny=1e-300)
             k = int(np.unravel_index(np.argmax(rel), rel.shape)[0])
-            rows.append({"model": "mirror", "params": params, "check": what,
-                         "truth": "ks (0 below the horizon" + (", and where 1/cos θ overflows)" if what == "sample().weight" else ")"),
+            rows.append({"model": "mirror", "params": params, "check": what, "truth": "ks (0 below the horizon)",
                          "max_relative_error": float(np.max(rel)), "at": labels[k]})
     return rows
 
@@ -248,22 +248,26 @@ def _precision_figure(refs, closed):
     y = np.arange(len(rows))
     # Drawn inside the axis range [floor/10, 30]: a huge or infinite error would
     # overflow matplotlib's log-scale autoscaling (the labels carry the true value).
-    err = np.clip([max(r["max_relative_error"], floor) for _, r in rows], floor, 30.0)
+    err = np.clip([max(r["max_relative_error"], floor) for _, r in rows], floor, _ERR_MAX)
     colours = ["tab:red" if ("stable" in r and not r["stable"]) else
                ("tab:orange" if "stable" not in r and r["max_relative_error"] > 1e-12 else "tab:blue") for _, r in rows]
     ax1.barh(y, err - floor / 10, left=floor / 10, color=colours, height=0.6)
-    cond = np.clip([max(r["floor_at_worst"], floor) for _, r in rows[: len(worst_ref)]], floor, 30.0)
+    cond = np.clip([max(r["floor_at_worst"], floor) for _, r in rows[: len(worst_ref)]], floor, _ERR_MAX)
     ax1.scatter(cond, y[: len(worst_ref)], marker="|", s=160, color="k", zorder=3,
                 label="error floor at the worst pair")
     ax1.axvline(EPS, color="0.4", ls=":", lw=1)
     ax1.text(EPS, -0.8, " ε = 2⁻⁵³", fontsize=7, color="0.3")
     for yy, (_, r) in zip(y, rows):
-        ax1.text(max(r["max_relative_error"], floor) * 2.0, yy, f"{r['max_relative_error']:.2g}", va="center",
-                 fontsize=6.5)
+        # The label sits right of its bar, or inside the axis's right end for an error off the scale: a
+        # label placed at the true value (2e300) would stretch the saved figure (bbox_inches="tight").
+        x = max(r["max_relative_error"], floor) * 2.0
+        inside = x < _ERR_MAX
+        ax1.text(x if inside else _ERR_MAX, yy, f"{r['max_relative_error']:.2g}", va="center",
+                 ha="left" if inside else "right", fontsize=6.5)
     ax1.set_yticks(y, [r[0] for r in rows], fontsize=7)
     ax1.invert_yaxis()
     ax1.set_xscale("log")
-    ax1.set_xlim(floor / 10, 30.0)
+    ax1.set_xlim(floor / 10, _ERR_MAX)
     ax1.set_xlabel("worst relative error against the mpmath reference / closed form (exact: drawn at 1e-18)",
                    fontsize=8)
     ax1.legend(fontsize=7.5, loc="lower right")
