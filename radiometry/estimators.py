@@ -62,6 +62,7 @@ HEMI_DIMS = 6
 _BRDF_U = [4, 0, 1]   # -> BRDF.sample's (lobe, warp, warp)
 _LIGHT_U = [5, 2, 3]  # -> HemisphereSum.sample's (choice, warp, warp)
 _INV_2PI = 0.5 / np.pi
+_NORMAL_MIN = float(np.finfo(np.float64).tiny)
 
 
 @dataclass(frozen=True, eq=False)
@@ -410,7 +411,12 @@ def _accumulate(out, value, radiance, scale, ok):
 def _power_heuristic(pdf, other_pdf):
     """Veach's power heuristic (β = 2) of a strategy's ``pdf`` against the other's, (N,).
 
-    0 where both densities vanish.
+    p² / (p² + q²); 0 where both densities vanish. Where a square would
+    overflow or underflow (densities beyond 1e154 or below 1e-154, e.g. a
+    lobe too narrow to resolve, or an infinite density) the weight is taken
+    from the ratio of the densities instead: 1 against a smaller finite one
+    when p is infinite, 0 when q is, 1/2 when they are equal, so the two
+    weights of a pair still sum to 1 and none is NaN.
 
     References
     ----------
@@ -418,9 +424,19 @@ def _power_heuristic(pdf, other_pdf):
     """
     w = np.empty(pdf.shape[0])
     for i in range(pdf.shape[0]):
-        a2 = pdf[i] * pdf[i]
-        total = a2 + other_pdf[i] * other_pdf[i]
-        w[i] = a2 / total if total > 0.0 else 0.0
+        p, q = pdf[i], other_pdf[i]
+        a2 = p * p
+        total = a2 + q * q
+        if _NORMAL_MIN <= total < math.inf:
+            w[i] = a2 / total
+        elif p == q:
+            w[i] = 0.5 if p > 0.0 else 0.0
+        elif p > q:
+            w[i] = 1.0 if math.isinf(p) else 1.0 / (1.0 + (q / p) ** 2)
+        elif q > p:
+            w[i] = 0.0 if math.isinf(q) else (p / q) ** 2 / (1.0 + (p / q) ** 2)
+        else:  # NaN
+            w[i] = 0.0
     return w
 
 
