@@ -485,16 +485,19 @@ def _estimates(brdf: BRDF, w: np.ndarray, u: np.ndarray, estimator: str, inciden
     if estimator == "brdf" or brdf.is_delta:
         s = brdf.sample(w, u)
         ok = s.pdf > 0
+        # Delta lobes are reciprocal, so the weight is R(w) as well as ρ(w). That holds for
+        # delta samples of a model that is not delta as well (Ward below α = 1e-10): eval at
+        # their wi cannot see the lobe they come from.
+        x = s.weight
         if incident and not brdf.is_delta:
             # R(w) = ∫ f(x, w) cos θx dx, importance sampled with the density
             # pdf(w, ·) of sample(w): the model's own lobe shape, any argument order.
             cos_x = s.wi[..., 2]
             scale = np.where(ok, np.maximum(cos_x, 0.0) / np.where(ok, s.pdf, 1.0), 0.0)
             f = brdf.eval(s.wi, w)
-            x = f * (scale[:, None] if np.ndim(f) == 2 else scale)
-        else:
-            # Delta lobes are reciprocal, so the weight is R(w) as well as ρ(w).
-            x = s.weight
+            f = f * (scale[:, None] if np.ndim(f) == 2 else scale)
+            delta = np.asarray(s.delta, dtype=bool)
+            x = np.where(delta[:, None] if np.ndim(f) == 2 else delta, x, f)
         ok = ok[:, None] if np.ndim(x) == 2 else ok
         return _as_columns(np.where(ok, x, 0.0))
     if estimator == "uniform":
@@ -1159,11 +1162,19 @@ def _chi2_on_partition(brdf, w, *, n, n_cos, n_phi, alpha, n_tests, rng, figure_
     """
     def draw(u):
         s = brdf.sample(np.broadcast_to(w, (len(u), 3)), u)
-        return s.wi, (s.pdf > 0) & ~np.asarray(s.delta, dtype=bool)
+        delta = np.asarray(s.delta, dtype=bool)
+        return s.wi, (s.pdf > 0) & ~delta, delta
 
-    pilot, ok = draw(points("independent", _CHI2_PILOT, SAMPLE_DIMS, rng))
+    pilot, ok, delta = draw(points("independent", _CHI2_PILOT, SAMPLE_DIMS, rng))
+    if np.any(delta):
+        # A lobe drawn as a delta (Ward below α = 1e-10) has no density the cells could integrate.
+        return None, "some samples are delta samples (a lobe narrower than float64 resolves): no density to test", \
+            None, False
     pilot = pilot[ok & (pilot[:, 2] >= 0)]
-    peak = float(np.max(brdf.pdf(np.broadcast_to(w, pilot.shape), pilot))) if len(pilot) else 0.0
+    if not len(pilot):
+        # Cells with no expected and no observed counts would pass a test that saw nothing.
+        return None, f"no valid sample in {_CHI2_PILOT} pilot draws: nothing to test", None, False
+    peak = float(np.max(brdf.pdf(np.broadcast_to(w, pilot.shape), pilot)))
     if peak > _CHI2_MAX_PEAK:
         return None, (f"lobe too sharp for the cell quadrature: pdf peak {peak:.2g}/sr > {_CHI2_MAX_PEAK:.0e}/sr"), None, False
     grid = _EquiprobableMap(pilot, n_cos, n_phi)
@@ -1175,7 +1186,7 @@ def _chi2_on_partition(brdf, w, *, n, n_cos, n_phi, alpha, n_tests, rng, figure_
 
     def sample(u):
         nonlocal below
-        wi, valid = draw(u)
+        wi, valid, _ = draw(u)
         under = valid & (wi[:, 2] < 0)
         below += int(np.count_nonzero(under))
         return grid.forward(wi), valid & ~under

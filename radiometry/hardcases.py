@@ -496,9 +496,10 @@ def reference_eval(brdf: BRDF, wo, wi, *, dps: int = 60, part: str = "eval") -> 
     wo, wi : (P, 3) float
     dps : int
         Decimal digits of the mpmath context.
-    part : {"eval", "D"}
+    part : {"eval", "D", "pdf"}
         ``"D"``: the normal distribution D(h) of a microfacet model at
-        h = normalize(wo + wi), only.
+        h = normalize(wo + wi), only. ``"pdf"``: the sampling density of
+        the models whose sampler's formula is written here (Ward).
 
     Returns
     -------
@@ -509,9 +510,11 @@ def reference_eval(brdf: BRDF, wo, wi, *, dps: int = 60, part: str = "eval") -> 
 
     if not has_reference(brdf):
         raise ValueError(f"no high-precision reference for {brdf!r}")
+    if part == "pdf" and type(brdf).name not in _REFERENCE_PDF:
+        raise ValueError(f"no high-precision pdf reference for {brdf!r}; allowed: {', '.join(_REFERENCE_PDF)}")
     wo, wo_rel = _split(wo)
     wi, wi_rel = _split(wi)
-    fn = _REFERENCE[type(brdf).name]
+    fn = (_REFERENCE_PDF if part == "pdf" else _REFERENCE)[type(brdf).name]
     out = np.empty(len(wo))
     with mpmath.workdps(dps):
         mp = mpmath.mp
@@ -704,6 +707,18 @@ def _mp_ward(mp, b, o, i):
     return diffuse + mp.mpf(b.ks) * mp.exp(-e) / (4 * mp.pi * ax * ay * norm)
 
 
+def _mp_ward_pdf(mp, b, o, i):
+    """p exp(−E) / (4π αx αy (wo·h) cos³ θh) + (1 − p) cos θi / π (Walter 2005), p = Ward's lobe choice."""
+    p = mp.mpf(b._p_specular)
+    pdf = (1 - p) * i[2] / mp.pi
+    h, hn = _mp_half(mp, o, i)
+    if hn == 0:
+        return pdf
+    ax, ay = mp.mpf(b.alpha_x), mp.mpf(b.alpha_y)
+    e = ((h[0] / ax) ** 2 + (h[1] / ay) ** 2) / h[2] ** 2
+    return pdf + p * mp.exp(-e) / (4 * mp.pi * ax * ay * (hn / 2) * h[2] ** 3)
+
+
 def _mp_lambert(mp, b, o, i):
     return mp.mpf(b.kd) / mp.pi
 
@@ -718,3 +733,4 @@ _REFERENCE = {
     "beckmann": _mp_microfacet,
     "ward": _mp_ward,
 }
+_REFERENCE_PDF = {"ward": _mp_ward_pdf}

@@ -18,7 +18,9 @@ Conventions (pbrt-v4 ``BxDF``, Mitsuba 3 ``BSDF``):
 * Delta lobes (the mirror) return 0 from ``eval`` and ``pdf``; their samples
   carry ``delta = True``, ``pdf`` = the discrete probability of the lobe and
   ``value`` = the lobe's coefficient / cos θi, so ``weight`` is still
-  ``value cos θi / pdf``.
+  ``value cos θi / pdf``. A glossy lobe narrower than float64 resolves a
+  direction (Ward below α = 1e-10) is sampled the same way, with
+  ``delta = True``, while ``eval`` and ``pdf`` keep its representable values.
 * Parameters are dataclass fields declared with :func:`param`; they are
   validated on construction and a bad one raises ``ValueError`` naming the
   parameter, its value and the allowed range.

@@ -128,13 +128,14 @@ def _scaled_sin2(x, y, ax, ay):
 
     With ``ax == ay`` this is sin² θ / a² (the isotropic form, equal to the
     anisotropic one to rounding). The anisotropic form divides (rather than
-    multiplying by 1/a²) so x = 0 stays 0 for any a > 0.
+    multiplying by 1/a²) so x = 0 stays 0 for any a > 0, and serves the
+    isotropic case below a = 1e-154 (Ward allows any a > 0), where a² and
+    x² (x ~ a near the lobe) would underflow.
     """
     if ax == ay:
         a2 = ax * ax
-        s = x * x + y * y
-        # a² underflows only for a < 1e-154 (Ward allows any a > 0).
-        return s / a2 if a2 >= _TINY else s / ax / ax
+        if a2 >= _TINY:
+            return (x * x + y * y) / a2
     x = x / ax
     y = y / ay
     return x * x + y * y

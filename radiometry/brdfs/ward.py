@@ -28,6 +28,17 @@ D cos θh) and wi = reflect(wo, h) has
 
     pdf_spec(wo, wi) = exp(−E) / (4π αx αy (wo·h) cos³ θh).
 
+The whole range 0 < α <= 1 works. The lobe and its density are formed in
+logs (αx αy and α² underflow below 1e-154); where either exceeds exp(700)
+(near the horizon, or everywhere near the mirror direction once α is below
+~3e-153, where the peak 1/(4π α²) is not representable) ``eval`` and
+``pdf`` are 0, the numerical delta of the mirror. Below α = 1e-10 the lobe
+is narrower than float64 resolves a direction, so ``sample`` draws it as a
+delta lobe: ``delta = True``, ``pdf`` = the lobe's probability and weight
+ks (wo·h) cos³ θh cos θi / (N pdf) at the sampled h (the lobe over its
+density, with no exp(−E) or α left in it), e.g. ks cos θo for ``"ward"``
+and ks for the other two as α -> 0.
+
 References
 ----------
 Ward (1992), "Measuring and Modeling Anisotropic Reflection", SIGGRAPH.
@@ -60,40 +71,48 @@ _INV_PI = 1.0 / np.pi
 _VARIANTS = ("ward", "duer", "gm")
 # The kernels' variant switch: index into _VARIANTS.
 _WARD, _DUER = 0, 1
-# Beyond exp(700) the lobe is a numerical delta at the horizon: 0, as the mirror does for 1/cos.
+# Beyond exp(700) the lobe is a numerical delta (at the horizon, or everywhere for α below ~3e-153):
+# eval and pdf are 0 there, as the mirror's are; a sample landing there is invalid unless the lobe is
+# drawn as a delta (below _RESOLVED_ALPHA).
 _LOG_MAX = 700.0
+_TINY = float(np.finfo(np.float64).tiny)
+# Below this roughness the specular lobe is narrower than 1e6 ulps of a direction: rounding a sampled wi
+# (~1e-16 rad) moves E = tan² θh / α² by ~1e-5 at α = 1e-10 and by more than E itself below ~1e-15, where
+# eval at the rounded wi loses the sample. Ward.sample then draws the lobe as a delta (_delta_sample).
+_RESOLVED_ALPHA = 1e-10
 
 
 @kernel(inline="always")
-def _terms(ox, oy, oz, ix, iy, iz, ax, ay, variant, log_scale, p, need_pdf):
-    """The diffuse factor (1/π or 0), the specular lobe and the mixture pdf of one pair.
+def _lobe_logs(e, k_dot_h, hz, oz, iz, variant, log_scale):
+    """log of the specular lobe exp(−E) / (4π αx αy N) and of its density exp(−E) / (4π αx αy (wo·h) cos³ θh).
 
-    f_r = diffuse kd + lobe ks. The specular lobe exp(−E) / (4π αx αy N) and its density
-    exp(−E) / (4π αx αy (wo·h) cos³ θh) are formed in logs, so that N's
-    factors never underflow into 0/0; both are 0 where either direction is
-    at or below the horizon, h is undefined (wi ≈ −wo), or either exceeds
-    exp(700). ``log_scale`` = log(4π αx αy); ``p`` is the probability of
-    the specular lobe. ``need_pdf`` skips the pdf where the caller does not
-    use it (a compile-time constant at every call).
+    In logs so that N's factors never underflow into 0/0 and αx αy never
+    underflows (``log_scale`` = log(4π αx αy), see ``Ward._args``). The
+    directions must be above the horizon with wo·h > 0.
+    """
+    if variant == _WARD:
+        log_n = 0.5 * (math.log(oz) + math.log(iz))
+    elif variant == _DUER:
+        log_n = math.log(oz) + math.log(iz)
+    else:  # gm
+        log_n = 2.0 * math.log(k_dot_h) + 4.0 * math.log(hz)
+    return -e - (log_scale + log_n), -e - log_scale - math.log(k_dot_h) - 3.0 * math.log(hz)
+
+
+@kernel(inline="always")
+def _mixture(log_lobe, log_pdf, oz, ix, iy, iz, p, need_pdf):
+    """The diffuse factor (1/π or 0), the specular lobe and the mixture pdf from the lobe's logs.
+
+    The lobe and its density are 0 where either exceeds exp(700) (a
+    numerical delta, see the module docstring). ``p`` is the probability of the
+    specular lobe; ``need_pdf`` skips the pdf where the caller does not use
+    it (a compile-time constant at every call).
     """
     lobe = 0.0
     pdf_s = 0.0
-    hx, hy, hz, _, n, valid = _half3(ox, oy, oz, ix, iy, iz)
-    if valid and oz > 0 and iz > 0:
-        # wo·h = wi·h = |wo + wi| / 2: symmetric in wo and wi and never rounded to <= 0.
-        k_dot_h = 0.5 * n
-        e = _scaled_tan2(hx, hy, hz, ax, ay)
-        if variant == _WARD:
-            log_n = 0.5 * (math.log(oz) + math.log(iz))
-        elif variant == _DUER:
-            log_n = math.log(oz) + math.log(iz)
-        else:  # gm
-            log_n = 2.0 * math.log(k_dot_h) + 4.0 * math.log(hz)
-        log_lobe = -e - (log_scale + log_n)
-        log_pdf = -e - log_scale - math.log(k_dot_h) - 3.0 * math.log(hz)
-        if log_lobe < _LOG_MAX and log_pdf < _LOG_MAX:
-            lobe = math.exp(log_lobe)
-            pdf_s = math.exp(log_pdf)
+    if log_lobe < _LOG_MAX and log_pdf < _LOG_MAX:
+        lobe = math.exp(log_lobe)
+        pdf_s = math.exp(log_pdf)
     diffuse = _INV_PI if oz > 0 and iz > 0 else 0.0
     if not need_pdf:
         return diffuse, lobe, 0.0
@@ -101,6 +120,24 @@ def _terms(ox, oy, oz, ix, iy, iz, ax, ay, variant, log_scale, p, need_pdf):
     if oz > 0:
         pdf_d = cosine_pdf(ix, iy, iz)
     return diffuse, lobe, p * pdf_s + (1.0 - p) * pdf_d
+
+
+@kernel(inline="always")
+def _terms(ox, oy, oz, ix, iy, iz, ax, ay, variant, log_scale, p, need_pdf):
+    """The diffuse factor (1/π or 0), the specular lobe and the mixture pdf of one pair.
+
+    f_r = diffuse kd + lobe ks (see :func:`_lobe_logs` and :func:`_mixture`).
+    The lobe is 0 where either direction is at or below the horizon, h is
+    undefined (wi ≈ −wo), or it or its density exceeds exp(700).
+    """
+    log_lobe = -math.inf
+    log_pdf = -math.inf
+    hx, hy, hz, _, n, valid = _half3(ox, oy, oz, ix, iy, iz)
+    if valid and oz > 0 and iz > 0:
+        # wo·h = wi·h = |wo + wi| / 2: symmetric in wo and wi and never rounded to <= 0.
+        e = _scaled_tan2(hx, hy, hz, ax, ay)
+        log_lobe, log_pdf = _lobe_logs(e, 0.5 * n, hz, oz, iz, variant, log_scale)
+    return _mixture(log_lobe, log_pdf, oz, ix, iy, iz, p, need_pdf)
 
 
 @kernel
@@ -125,18 +162,44 @@ def _pdf_rows(wo, wi, ax, ay, variant, log_scale, p, out):
                               ax, ay, variant, log_scale, p, True)
 
 
+@kernel(inline="always")
+def _delta_sample(value, weight, pdf, delta, r, ox, oy, oz, iz, hx, hy, hz, ks, variant, p):
+    """Row ``r``: a specular sample of a lobe too narrow for float64, as a delta sample at its half vector h.
+
+    pdf = p (the lobe's probability) and value = ks (wo·h) cos³ θh / N, the
+    lobe over its density (exp(−E) and 4π αx αy cancel), so weight =
+    value cos θi / p needs neither E nor α. Recomputing h from the rounded
+    wi would move it by ~1e-16 rad, far more than the lobe is wide.
+    """
+    k_dot_h = _dot3(ox, oy, oz, hx, hy, hz)
+    ratio = 0.0
+    if oz > 0 and iz > 0 and k_dot_h > 0:
+        # With E = 0 and log(4π αx αy) = 0 the two logs differ by exactly log((wo·h) cos³ θh / N).
+        log_lobe, log_pdf = _lobe_logs(0.0, k_dot_h, hz, oz, iz, variant, 0.0)
+        ratio = math.exp(log_lobe - log_pdf)
+    for k in range(ks.shape[0]):
+        value[r, k] = ks[k] * ratio
+    finish_sample(value, weight, pdf, r, p if ratio > 0 else 0.0, iz)
+    delta[r] = pdf[r] > 0
+
+
 @kernel
-def _sample_rows(wo, u, kd, ks, ax, ay, variant, log_scale, p, wi, value, pdf, weight):
+def _sample_rows(wo, u, kd, ks, ax, ay, variant, log_scale, p, narrow, wi, value, pdf, weight, delta):
     """Mixture samples of rows ``wo`` (M or 1, 3) driven by ``u`` (M or 1, >= 3).
 
     The diffuse lobe draws cosine-weighted directions from ``u[:, 1:3]``
-    where it is chosen. Writes wi (M, 3), value and weight (M, len(kd)) and
-    pdf (M,), with the semantics of :func:`radiometry.brdfs.base.make_sample`.
+    where it is chosen. Writes wi (M, 3), value and weight (M, len(kd)),
+    pdf (M,) and delta (M,), with the semantics of
+    :func:`radiometry.brdfs.base.make_sample`.
+
+    ``narrow`` (a lobe narrower than float64 resolves directions, see
+    ``Ward.sample``): specular samples are delta samples (:func:`_delta_sample`).
     """
     so = 1 if wo.shape[0] > 1 else 0
     su = 1 if u.shape[0] > 1 else 0
     for r in range(pdf.shape[0]):
         ox, oy, oz = wo[r * so, 0], wo[r * so, 1], wo[r * so, 2]
+        delta[r] = False
         if p == 1.0 or (p > 0.0 and u[r * su, 0] < p):
             # Ward's half-vector sampling in slope form (module docstring).
             cos_psi, sin_psi = cis_turns(u[r * su, 1])
@@ -145,6 +208,10 @@ def _sample_rows(wo, u, kd, ks, ax, ay, variant, log_scale, p, wi, value, pdf, w
             nh = math.sqrt(_dot3(hx, hy, 1.0, hx, hy, 1.0))
             hx, hy, hz = hx / nh, hy / nh, 1.0 / nh
             ix, iy, iz = _reflect3(ox, oy, oz, hx, hy, hz)
+            if narrow:
+                wi[r, 0], wi[r, 1], wi[r, 2] = ix, iy, iz
+                _delta_sample(value, weight, pdf, delta, r, ox, oy, oz, iz, hx, hy, hz, ks, variant, p)
+                continue
         else:
             ix, iy, iz = cosine_point(u[r * su, 1], u[r * su, 2])
         wi[r, 0], wi[r, 1], wi[r, 2] = ix, iy, iz
@@ -226,7 +293,10 @@ class Ward(BRDF):
         kd = np.array(np.broadcast_to(self.kd, (width,)), dtype=np.float64)
         ks = np.array(np.broadcast_to(self.ks, (width,)), dtype=np.float64)
         ax, ay = self.alpha_x, self.alpha_y
-        return kd, ks, ax, ay, _VARIANTS.index(self.variant), float(np.log(4.0 * np.pi * ax * ay))
+        scale = 4.0 * np.pi * ax * ay
+        # Below α ~ 1e-154 the product underflows; the sum of logs does not (and differs in the last bit).
+        log_scale = float(np.log(scale)) if scale >= _TINY else math.log(4.0 * np.pi) + math.log(ax) + math.log(ay)
+        return kd, ks, ax, ay, _VARIANTS.index(self.variant), log_scale
 
     def eval(self, wo, wi):
         lead, (wo, wi) = as_rows(wo, wi, dims=3)
@@ -247,7 +317,9 @@ class Ward(BRDF):
         kd, ks, *rest = self._args()
         m = math.prod(lead)
         wi, value, pdf, weight = np.empty((m, 3)), np.empty((m, len(kd))), np.empty(m), np.empty((m, len(kd)))
-        _sample_rows(wo, u, kd, ks, *rest, p, wi, value, pdf, weight)
+        delta = np.empty(m, dtype=bool)
+        narrow = min(self.alpha_x, self.alpha_y) < _RESOLVED_ALPHA
+        _sample_rows(wo, u, kd, ks, *rest, p, narrow, wi, value, pdf, weight, delta)
         colour = lead + (3,) if self.is_rgb else lead
         return Sample(wi=wi.reshape(lead + (3,)), value=value.reshape(colour), pdf=pdf.reshape(lead),
-                      weight=weight.reshape(colour), delta=np.zeros(lead, dtype=bool))
+                      weight=weight.reshape(colour), delta=delta.reshape(lead))
