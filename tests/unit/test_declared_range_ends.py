@@ -29,7 +29,9 @@ def _ends():
         for spec in specs.values():
             if spec.choices is not None:
                 continue
-            low = spec.low if not spec.low_open else (SMALLEST if spec.low == 0.0 else math.nextafter(spec.low, math.inf))
+            low = spec.low
+            if spec.low_open:
+                low = SMALLEST if spec.low == 0.0 else math.nextafter(spec.low, math.inf)
             high = spec.high if not spec.high_open else math.nextafter(spec.high, -math.inf)
             for value in (low, high):
                 params = {spec.name: value}

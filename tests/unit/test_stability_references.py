@@ -9,7 +9,6 @@ error must not decide the size of the precision figure.
 
 from __future__ import annotations
 
-import numpy as np
 from PIL import Image
 
 from experiments import load
