@@ -1,0 +1,42 @@
+"""The command line disables numpy's AVX-512 loops before numpy is imported, and keeps a user's setting."""
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+from radiometry import cpu_dispatch
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def test_pin_sets_the_installed_numpys_avx512_names_and_keeps_a_users_setting(monkeypatch):
+    import numpy as np
+
+    monkeypatch.delitem(sys.modules, "numpy")  # as in the command line, before numpy is imported
+    env = {}
+    assert cpu_dispatch.pin_numpy_dispatch(env) is None
+    grouped = tuple(int(x) for x in np.__version__.split(".")[:2]) >= (2, 4)
+    assert env == {"NPY_DISABLE_CPU_FEATURES": cpu_dispatch.AVX512_FEATURES["grouped" if grouped else "named"]}
+    user = {"NPY_DISABLE_CPU_FEATURES": "X86_V3"}
+    assert cpu_dispatch.pin_numpy_dispatch(user) is None and user == {"NPY_DISABLE_CPU_FEATURES": "X86_V3"}
+
+
+def test_pin_after_numpy_is_imported_changes_nothing_and_says_so():
+    import numpy  # noqa: F401
+
+    env = {}
+    assert "numpy was imported" in cpu_dispatch.pin_numpy_dispatch(env)
+    assert env == {}
+
+
+def test_command_line_pins_before_numpy_and_numpy_accepts_the_names():
+    code = ("import os, sys; from radiometry.cli import main; rc = main(['list']); "
+            "print(os.environ.get('NPY_DISABLE_CPU_FEATURES'))")
+    env = {k: v for k, v in os.environ.items() if k != "NPY_DISABLE_CPU_FEATURES"}
+    env["PYTHONPATH"] = str(ROOT)
+    # -W error::ImportWarning: numpy warns (ImportWarning) about a feature name it does not dispatch.
+    out = subprocess.run([sys.executable, "-W", "error::ImportWarning", "-c", code], env=env, check=True,
+                         capture_output=True, text=True, timeout=120)
+    assert out.stdout.strip().splitlines()[-1] in cpu_dispatch.AVX512_FEATURES.values()
+    assert "numpy was imported" not in out.stderr
