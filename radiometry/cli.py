@@ -542,10 +542,10 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     """Entry point of the ``radiometry`` console script."""
     from .allocator import retain_freed_memory
-    from .cpu_dispatch import pin_numpy_dispatch
+    from .cpu_dispatch import pin_numeric_dispatch
 
     retain_freed_memory()  # renders reuse their temporaries' pages (see radiometry.allocator)
-    note = pin_numpy_dispatch()  # same seed, same bits on AVX-512 CPUs too (see radiometry.cpu_dispatch)
+    note = pin_numeric_dispatch()  # same seed, same bits on other CPUs (see radiometry.cpu_dispatch)
     if note:
         print(note, file=sys.stderr)
     try:
