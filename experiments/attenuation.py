@@ -34,6 +34,9 @@ from experiments.runner import derive_seed
 
 NAME = "attenuation"
 DESCRIPTION = "inverse-square vs heuristic 1/(a + b d + c d²) point-light attenuation on a long Lambert floor"
+# Text that prints shade()'s rounding-level error against the closed form (~1e-16: it can move by its own
+# size under another C library; the floats stay within the absolute tolerance, experiments.reproducibility).
+ROUNDING_ERROR_PATHS = ("/summary", "/headline/max |shade/closed form − 1|")
 
 #: (label, attenuation as the scene file writes it)
 MODELS = (

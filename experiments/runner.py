@@ -25,6 +25,7 @@ from radiometry import __version__  # noqa: E402
 from radiometry.io import atomic_path, write_json, write_text  # noqa: E402
 
 from . import MODULES, load  # noqa: E402
+from .reproducibility import bound_for  # noqa: E402
 
 __all__ = ["Context", "derive_seed", "run_experiment", "run_report", "describe_all"]
 
@@ -110,6 +111,7 @@ def run_experiment(name: str, *, quick: bool, seed: int, out, jobs: int = 1, log
         "preset": "quick" if quick else "full",
         "seed": seed,
         "version": __version__,
+        "reproducibility": bound_for(mod),
         "figures": ctx.figures,
         "summary": results.pop("summary", ""),
         "headline": results.pop("headline", {}),

@@ -58,6 +58,15 @@ NAME = "shading"
 DESCRIPTION = "flat vs Gouraud vs Phong shading of a glossy icosphere against the true sphere; 2D vs 3D barycentrics"
 
 MODES = ("flat", "gouraud", "phong")
+# Text that prints rounding-level RMSEs (Phong against exact normals, 3D barycentrics: ~1e-16, moved by up
+# to their own size under another C library); the floats themselves stay within the absolute tolerance
+# (experiments.reproducibility).
+ROUNDING_ERROR_PATHS = (
+    "/summary",
+    "/headline/RMSE vs same-mesh exact",
+    "/headline/Phong RMSE 3D / 2D barycentrics",
+    "/figures[2]/caption",
+)
 REFERENCE_SUBDIVISIONS = 7
 
 PRESETS = {

@@ -41,6 +41,17 @@ from radiometry.io import write_json  # noqa: E402
 NAME = "stability"
 DESCRIPTION = "Hard-case grid: NaN/inf/negative counts of every model at edge parameters and directions; errors vs mpmath"
 
+# Values that measure rounding errors themselves (errors against mpmath and the closed forms, their floors,
+# ratios and where the worst occurs): another C library's last-ulp differences move them by their own size,
+# so a comparison between machines checks only their structure, counts and verdicts (experiments.reproducibility).
+ROUNDING_ERROR_PATHS = (
+    "/results/references",
+    "/results/closed_forms",
+    "/headline/worst relative error vs mpmath",
+    "/headline/worst error / error floor",
+    "/headline/worst closed-form relative error",
+)
+
 PRESETS = {
     "quick": {"albedo_samples": 64, "grid_sets": None, "reference": "edges", "max_sets": 5, "reference_pairs": "near-mirror", "dps": 34},
     "full": {"albedo_samples": 1024, "grid_sets": None, "reference": "all", "max_sets": 1000, "reference_pairs": "near-mirror+grid",
