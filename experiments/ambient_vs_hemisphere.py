@@ -357,3 +357,13 @@ def run(ctx) -> dict:
         "probes": probes,
         "contact_profile": profile,
     }
+
+
+def findings(record: dict, timings: dict) -> str:
+    """One sentence of what the run found, formatted from its ``results.json`` record (``timings`` unused)."""
+    s = record["results"]["image_stats"]
+    by = s["by_object"]
+    return (f"the ambient term overestimates everywhere it differs (RMSE {s['rmse']:.3f}); its relative error "
+            f"(ambient − true) / ambient, one minus the visible sky fraction, averages "
+            f"{by['bowl']['mean_relative_error']:.2f} in the bowl and {by['sphere']['mean_relative_error']:.2f} on the "
+            f"sphere and reaches {max(o['max_relative_error'] for o in by.values()):.2f} in contact shadows")

@@ -367,3 +367,14 @@ def run(ctx) -> dict:
                                    "replicates": r},
         "line": line,
     }
+
+
+def findings(record: dict, timings: dict) -> str:
+    """One sentence of what the run found, formatted from its ``results.json`` record (``timings`` unused)."""
+    res = record["results"]
+    shade = max(m["shade_max_rel_error"] for m in res["line"]["models"].values())
+    same = res["heuristic_001_vs_inverse_square_max_abs"]
+    gap = max(same["line"], same["image"])
+    identical = "exactly" if gap == 0 else f"to {gap:.1g}"
+    return (f"the library matches kd/π I f_att(d) cos θ to {shade:.1g} (relative) along the floor; (a, b, c) = "
+            f"(0, 0, 1) equals the inverse square law {identical}")

@@ -409,3 +409,17 @@ def run(ctx) -> dict:
         "units": "luminance of radiance, W m^-2 sr^-1 (Rec. 709 weights); relative RMSE = RMSE / reference",
         "configurations": results,
     }
+
+
+def findings(record: dict, timings: dict) -> str:
+    """One sentence of what the run found, formatted from its ``results.json`` record (``timings`` unused)."""
+    confs = record["results"]["configurations"]
+    indep = [float(np.mean([c["curves"][f"independent/{e}"]["fit"]["slope"] for e in STRATEGIES]))
+             for c in confs.values()]
+    sobol = {name: (c["reference"]["strategy"], c["curves"][f"sobol/{c['reference']['strategy']}"]["fit"]["slope"])
+             for name, c in confs.items()}
+    slopes = [s for _, s in sobol.values()]
+    return (f"independent points converge with mean fitted slopes {min(indep):.2f} to {max(indep):.2f} over the "
+            f"{len(confs)} probes (plain Monte Carlo: −0.5); scrambled Sobol' with each probe's best strategy at "
+            f"{max(slopes):.2f} to {min(slopes):.2f} ("
+            + ", ".join(f"{name}: {st} {s:.2f}" for name, (st, s) in sobol.items()) + ")")

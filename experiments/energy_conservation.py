@@ -351,3 +351,22 @@ def run(ctx) -> dict:
                                    "check_conserving": data[k][j]["check"]["conserving"]}
                                   for j in range(len(SWEEPS[k][3]))] for k in active},
     }
+
+
+def findings(record: dict, timings: dict) -> str:
+    """One sentence of what the run found, formatted from its ``results.json`` record (``timings`` unused)."""
+    res = record["results"]
+    off = {o["label"]: o for o in res["offenders"]}
+
+    def est(label):
+        o = off[label]
+        return f"{o['albedo']:.4g} ± {o['stderr']:.1g} at {o['theta']:g}°"
+
+    failed = sum(r["claimed_but_failed"] for r in res["sweeps"])
+    ggx = off["ggx α=1: R(0°) = 1 − ln 2 (single scattering)"]
+    return (f"{failed} parameter sets of models that claim energy conservation violate it; the classic Phong lobe "
+            f"(n = 1) reaches R = {est('classic phong n=1: max R (grazing)')}, Dür's Ward (α = 0.2) "
+            f"{est('ward Dür α=0.2: max R (grazing)')}, Ward's original (α = 0.5) "
+            f"{est('ward original α=0.5: max R (grazing)')}, the approximate Blinn-Phong normalization (n = 10) "
+            f"{est('blinn-phong approx n=10: R(0°) = N_approx/N_exact')}; single-scattering GGX at α = 1 keeps "
+            f"{ggx['albedo']:.3f} ± {ggx['stderr']:.1g} at 0° (closed form 1 − ln 2 = {ggx['closed_form']:.3f})")

@@ -212,3 +212,16 @@ def run(ctx) -> dict:
         "coverage_converged_fraction": float(np.mean([o[2] for o in outcomes])),
         "convergence_warnings": convergence_warnings,
     }
+
+
+def findings(record: dict, timings: dict) -> str:
+    """One sentence of what the run found, formatted from its ``results.json`` record (``timings`` unused)."""
+    res = record["results"]
+    ax = res["ggx"]["posterior"]["alpha_x"]
+    bp = next(r for r in res["comparison"]["rows"] if r["model"] == "blinn-phong")
+    g = res["grazing_rms_residual"]
+    inside = "inside" if res["ggx"]["all_inside_95"] else "not all inside"
+    return (f"true GGX parameters {inside} the 95 % intervals (αx {ax['median']:.4f} [{ax['p2.5']:.4f}, "
+            f"{ax['p97.5']:.4f}]); Blinn-Phong worse by ΔWAIC {bp['delta']:.0f} ± {bp['delta_se']:.0f} and misfits "
+            f"grazing angles (RMS standardized residual {g['blinn-phong']['grazing']:.1f} vs "
+            f"{g['ggx']['grazing']:.2f} for GGX)")

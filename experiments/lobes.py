@@ -465,3 +465,10 @@ def run(ctx) -> dict:
         "lobe_theta": LOBE_THETA,
         "models": per_model,
     }
+
+
+def findings(record: dict, timings: dict) -> str:
+    """One sentence of what the run found, formatted from its ``results.json`` record (``timings`` unused)."""
+    at0 = {lab: m["albedo"]["0"]["albedo"][0] for lab, m in record["results"]["models"].items()}
+    lo, hi = min(at0, key=at0.get), max(at0, key=at0.get)
+    return f"albedo at normal incidence from {at0[lo]:.2f} ({lo}) to {at0[hi]:.2f} ({hi})"

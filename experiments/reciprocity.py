@@ -238,3 +238,19 @@ def run(ctx) -> dict:
         "examples": per_set,
         "contradictions": contradictions,
     }
+
+
+def findings(record: dict, timings: dict) -> str:
+    """One sentence of what the run found, formatted from its ``results.json`` record (``timings`` unused)."""
+    res = record["results"]
+    claimed = [r for r in res["examples"] if r["claimed"]]
+    failing = [r for r in claimed if not r["reciprocal"]]
+    worst = max(r["max_relative_error"] for r in claimed)
+    maps = res["maps"].values()
+    on_maps = max(max(m["plane_max"], m["slice_max"]) for m in maps if m["claimed"])
+    unclaimed = max((max(m["plane_max"], m["slice_max"]), m["model"]) for m in maps if not m["claimed"])
+    errors = ("exactly reciprocal (relative error 0) over the adversarial pairs and on the maps"
+              if worst == 0 and on_maps == 0 else
+              f"worst relative error {worst:.1g} over the adversarial pairs and {on_maps:.1g} on the maps")
+    return (f"{len(failing)} of {len(claimed)} claimed-reciprocal parameter sets fail, {errors}; `{unclaimed[1]}` "
+            f"(reciprocity not claimed) is off by up to {unclaimed[0]:.0%}")

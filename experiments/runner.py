@@ -24,10 +24,10 @@ import matplotlib.pyplot as plt  # noqa: E402
 from radiometry import __version__  # noqa: E402
 from radiometry.io import atomic_path, write_json, write_text  # noqa: E402
 
-from . import MODULES, load  # noqa: E402
+from . import MODULES, load, names  # noqa: E402
 from .reproducibility import bound_for  # noqa: E402
 
-__all__ = ["Context", "derive_seed", "run_experiment", "run_report", "describe_all"]
+__all__ = ["Context", "derive_seed", "run_experiment", "run_report", "describe_all", "findings_of"]
 
 
 def derive_seed(root: int, *tags: int) -> int:
@@ -144,6 +144,9 @@ def run_report(*, quick: bool, seed: int, out, jobs: int = 1, only=None, log=pri
     Returns the path of ``index.html``.
     """
     out = Path(out)
+    unknown = sorted(set(only or ()) - set(names()))
+    if unknown:
+        raise ValueError(f"unknown experiment(s) {', '.join(map(repr, unknown))}; allowed: {', '.join(names())}")
     records = []
     for name, _ in describe_all():
         if only and name not in only:
@@ -158,19 +161,44 @@ def run_report(*, quick: bool, seed: int, out, jobs: int = 1, only=None, log=pri
             records.append(json.loads(path.read_text()))
     order = [n for n, _ in describe_all()]
     records.sort(key=lambda r: order.index(r["name"]))
-    write_text(out / "index.md", _index_md(records))
-    write_text(out / "index.html", _index_html(records))
+    found = {r["name"]: findings_of(out / r["name"]) for r in records}
+    write_text(out / "index.md", _index_md(records, found))
+    write_text(out / "index.html", _index_html(records, found))
     return out / "index.html"
+
+
+def findings_of(folder) -> str:
+    """What an experiment's run found, one sentence formatted from the files in its report folder.
+
+    Parameters
+    ----------
+    folder : path
+        ``<out>/<name>``, holding ``results.json`` and (optionally) ``timings.json``.
+
+    Returns
+    -------
+    str
+        The experiment module's ``findings(record, timings)``: every number in it comes from
+        ``results.json``, or from ``timings.json`` where it says so. The report index and the
+        README's experiment table carry this sentence.
+    """
+    folder = Path(folder)
+    record = json.loads((folder / "results.json").read_text(encoding="utf-8"))
+    timings_path = folder / "timings.json"
+    timings = json.loads(timings_path.read_text(encoding="utf-8")) if timings_path.is_file() else {}
+    mods = {load(m).NAME: load(m) for m in MODULES}
+    return mods[record["name"]].findings(record, timings)
 
 
 def _headline_items(record) -> list[str]:
     return [f"{k}: {v}" for k, v in record.get("headline", {}).items()]
 
 
-def _index_md(records) -> str:
+def _index_md(records, found) -> str:
     lines = ["# radiometry report", ""]
     for r in records:
-        lines += [f"## {r['name']}", "", r["description"], "", r.get("summary", ""), ""]
+        lines += [f"## {r['name']}", "", r["description"], "", f"**Found:** {found[r['name']]}.", "",
+                  r.get("summary", ""), ""]
         lines += [f"- {h}" for h in _headline_items(r)]
         lines.append("")
         for f in r["figures"]:
@@ -178,7 +206,7 @@ def _index_md(records) -> str:
     return "\n".join(lines)
 
 
-def _index_html(records) -> str:
+def _index_html(records, found) -> str:
     esc = html.escape
     toc = "".join(f'<li><a href="#{esc(r["name"])}">{esc(r["name"])}</a> — {esc(r["description"])}</li>' for r in records)
     body = []
@@ -191,6 +219,7 @@ def _index_html(records) -> str:
         heads = "".join(f"<li>{esc(h)}</li>" for h in _headline_items(r))
         body.append(
             f'<section id="{esc(r["name"])}"><h2>{esc(r["name"])}</h2><p>{esc(r["description"])}</p>'
+            f'<p><strong>Found:</strong> {esc(found[r["name"]])}.</p>'
             f'<p>{esc(r.get("summary", ""))}</p><ul>{heads}</ul>{figs}'
             f'<p class="meta">preset {esc(r["preset"])}, seed {r["seed"]}, '
             f'<a href="{esc(r["name"])}/results.json">results.json</a></p></section>'

@@ -316,3 +316,15 @@ def run(ctx) -> dict:
                         "max_abs_residual": float(np.abs(h["resid"]).max())} for (i, t), h in zip(cases, hists)],
         "weights": {wlabels[i]: row for i, row in enumerate(werr)},
     }
+
+
+def findings(record: dict, timings: dict) -> str:
+    """One sentence of what the run found, formatted from its ``results.json`` record (``timings`` unused)."""
+    res = record["results"]
+    tested = [r for rows in res["chi2"].values() for r in rows if r["passed"] is not None]
+    worst = max(max(c["max_weight_error"], c["max_pdf_error"], c["max_value_error"])
+                for rows in res["weights"].values() for c in rows)
+    weights = ("sample weights equal eval·cos/pdf exactly" if worst == 0 else
+               f"sample weights agree with eval·cos/pdf to {worst:.1g} (relative)")
+    return (f"{sum(r['passed'] for r in tested)} of {len(tested)} chi-square tests pass at the Šidák level "
+            f"{res['significance']:.1g} (family-wise 1 %), {len(res['unresolved'])} unresolved; {weights}")

@@ -628,3 +628,26 @@ def run(ctx) -> dict:
         "by_subdivision": stats,
         "barycentrics": bary_all,
     }
+
+
+def findings(record: dict, timings: dict) -> str:
+    """One sentence of what the run found, formatted from its ``results.json`` record (``timings`` unused)."""
+    res = record["results"]
+    by = res["by_subdivision"]
+    subs = sorted(by, key=int)
+    lo, hi = subs[0], subs[-1]
+    ranking = res["ranking_by_subdivision"]
+    firsts = sorted({r[0] for r in ranking.values()})
+    lasts = {m: [k for k in subs if ranking[k][-1] == m] for m in MODES}
+    rmse = {m: by[lo][m]["rmse_vs_true_sphere"] for m in MODES}
+    factor = (by[lo]["phong"]["rmse_vs_true_sphere"] / by[hi]["phong"]["rmse_vs_true_sphere"]) ** (
+        1.0 / (int(hi) - int(lo))) if hi != lo else None
+    worst = "; ".join(f"{m} worst at subdivision {', '.join(k)}" for m, k in lasts.items() if k)
+    bary = res["barycentrics"][0]
+    return (f"against the true sphere, {' and '.join(firsts)} closest at every subdivision (Phong RMSE "
+            f"{rmse['phong']:.3f} at {by[lo]['faces']} triangles, {by[hi]['phong']['rmse_vs_true_sphere']:.1g} at "
+            f"{by[hi]['faces']}" + (f", shrinking {factor:.1f}× per subdivision" if factor else "") + f"); {worst} "
+            f"(flat {rmse['flat']:.2f}, Gouraud {rmse['gouraud']:.2f} at {by[lo]['faces']} triangles); Gouraud keeps "
+            f"{by[lo]['gouraud']['peak_luminance_ratio_vs_true_sphere']:.0%} of the highlight peak on the coarsest "
+            f"mesh; screen-space (2D) barycentrics cost Phong {bary['rmse_2d_vs_exact']:.2f} RMSE at "
+            f"{bary['faces']} triangles where on-triangle (3D) ones are exact to {bary['rmse_3d_vs_exact']:.0e}")

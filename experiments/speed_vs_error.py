@@ -677,3 +677,37 @@ def run(ctx) -> dict:
             if "variants" in status else {}),
         "scenes": results,
     }
+
+
+def findings(record: dict, timings: dict) -> str:
+    """One sentence of what the run found: RMSE ranks from ``results.json``, efficiency ranks from ``timings.json``.
+
+    Parameters
+    ----------
+    record : dict
+        The experiment's ``results.json``.
+    timings : dict
+        Its ``timings.json`` (measured, machine-dependent); ``{}`` when absent.
+    """
+    scenes = record["results"]["scenes"]
+    spp = record["results"]["config"]["spp_max"]
+    first = []
+    for name, res in scenes.items():
+        last = {k: c["rmse_corrected"][-1] for k, c in res["curves"].items()}
+        best = min(last.values())
+        if any(last[k] == best for k in last if res["curves"][k]["estimator"] == "auto"):
+            first.append(name)
+    text = f"auto has the lowest RMSE at spp {spp} on {len(first)} of {len(scenes)} scenes"
+    derived = timings.get("derived")
+    if not derived:
+        return text + "; no timings.json, so no efficiency ranks"
+    ranks = []
+    for name, der in derived.items():
+        a = der["auto"]
+        rank = f"{a['rank']}/{a['of']} on {name}"
+        if a["rank"] > 1 and a["efficiency_vs_best"] is not None:
+            rank += f" ({der['most_efficient']} {1 / a['efficiency_vs_best']:.2g}× as efficient)"
+        ranks.append(rank)
+    on_front = sum(der["auto"]["points_on_front"] > 0 for der in derived.values())
+    return (text + f"; by measured efficiency 1/(MSE·t) at spp {spp} (timings.json, machine-dependent) it ranks "
+            + ", ".join(ranks) + f", and lands on the Pareto front on {on_front} of {len(derived)}")

@@ -417,3 +417,19 @@ def run(ctx) -> dict:
         "closed_forms": closed,
         "mpmath": have_mp,
     })
+
+
+def findings(record: dict, timings: dict) -> str:
+    """One sentence of what the run found, formatted from its ``results.json`` record (``timings`` unused)."""
+    res = record["results"]
+    t = res["totals"]
+    bad = sum(t[f"{k}_{kind}"] for k in ("eval", "pdf", "sample", "albedo") for kind in ("nonfinite", "negative"))
+    pairs = sum(g["evaluated"]["pairs"] for g in res["grid"])
+    samples = sum(g["evaluated"]["samples"] for g in res["grid"])
+    text = f"{bad} non-finite or negative values over {pairs} pairs and {samples} samples"
+    if res["references"]:
+        w = max(res["references"], key=lambda r: r["max_relative_error"])
+        within = "within" if w["max_relative_error"] <= w["floor_at_worst"] else "above"
+        text += (f"; worst error {w['max_relative_error']:.2g} against mpmath ({w['model']} {_short(w['params'])} "
+                 f"{w['part']}), {within} its conditioning floor {w['floor_at_worst']:.2g}")
+    return text
