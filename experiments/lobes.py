@@ -400,11 +400,15 @@ def run(ctx) -> dict:
     times["albedo"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
+    # The caption's claim about the classic lobe's height is measured, not asserted.
+    phong = [polar[lab]["curves"] for lab, b in models if type(b).name == "phong"]
+    change = [float(np.max(c[POLAR_THETAS[-1]]) / np.max(c[POLAR_THETAS[0]]) - 1.0) for c in phong]
     ctx.figure(_polar_figure(ctx, models, polar), "polar",
                "Polar plots of f_r·cos θi in the plane of incidence (φ = 0) for θo = 0, 30, 60, 80° "
                "(one subplot per model, radial axis linear in 1/sr, own scale per subplot); the peaks move "
-               "to the mirror direction θi = −θo and grow toward grazing for the microfacet and Ward lobes, "
-               "while the classic Phong lobe keeps its height.")
+               "to the mirror direction θi = −θo and grow toward grazing for the microfacet and Ward lobes"
+               + (f", while the classic Phong lobe's peak changes by {100 * change[0]:+.0f} % from θo = "
+                  f"{POLAR_THETAS[0]:g} to {POLAR_THETAS[-1]:g}°." if change else "."))
     ctx.figure(_profile_figure(ctx, models, polar), "profiles",
                "The polar plot's curves f_r·cos θi(θi) on log axes (four decades below each model's peak), so "
                "that the small normal-incidence lobes and the large grazing ones are readable together; the "
