@@ -10,16 +10,17 @@ non-FMA variant, other BLAS kernels, another architecture, the settings
 overridden), the numbers move. Measured by rerunning the quick experiments
 with glibc's non-FMA variants (``GLIBC_TUNABLES=glibc.cpu.hwcaps=-AVX2,-FMA``,
 which changes ``exp``, ``log``, ``sin``, ``cos``, ``pow``, ``atan2`` in the
-last ulp; 10 experiments, speed-vs-error not run) and with OpenBLAS's
-pre-AVX kernels (``OPENBLAS_CORETYPE=Prescott``; ambient-vs-hemisphere and
-shading): 6 experiments moved; no value moved by more than 1.2e-13 of
-itself, except values that are themselves rounding errors (a standard error
-of an exact 1, an RMSE of two equal images, of order 1e-16 and below), which
-moved by up to their own size, i.e. by less than 1e-16 in absolute terms;
-stability's errors against mpmath did not move here, but measure rounding
-error and would under another libm. :data:`RTOL` and :data:`ATOL` bound the
-first two with margin; :func:`compare` applies them, and every
-``results.json`` states them under ``"reproducibility"``.
+last ulp; all 11 experiments) and with OpenBLAS's pre-AVX kernels
+(``OPENBLAS_CORETYPE=Prescott``; ambient-vs-hemisphere and shading): 6
+experiments moved (speed-vs-error's own RMSEs did not); no value moved by
+more than 1.2e-13 of itself, except values that are themselves rounding
+errors (a standard error of an exact 1, an RMSE of two equal images, of
+order 1e-16 and below), which moved by up to their own size, i.e. by less
+than 1e-16 in absolute terms; stability's errors against mpmath did not
+move here, but measure rounding error and would under another libm.
+:data:`RTOL` and :data:`ATOL` bound the first two with margin;
+:func:`compare` applies them, and every ``results.json`` states them under
+``"reproducibility"``.
 """
 
 from __future__ import annotations

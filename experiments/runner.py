@@ -27,7 +27,7 @@ from radiometry.io import atomic_path, write_json, write_text  # noqa: E402
 from . import MODULES, load, names  # noqa: E402
 from .reproducibility import bound_for  # noqa: E402
 
-__all__ = ["Context", "derive_seed", "run_experiment", "run_report", "describe_all", "findings_of"]
+__all__ = ["Context", "derive_seed", "run_experiment", "run_report", "write_index", "describe_all", "findings_of"]
 
 
 def derive_seed(root: int, *tags: int) -> int:
@@ -147,21 +147,22 @@ def run_report(*, quick: bool, seed: int, out, jobs: int = 1, only=None, log=pri
     unknown = sorted(set(only or ()) - set(names()))
     if unknown:
         raise ValueError(f"unknown experiment(s) {', '.join(map(repr, unknown))}; allowed: {', '.join(names())}")
-    records = []
-    for name, _ in describe_all():
-        if only and name not in only:
-            continue
-        records.append(run_experiment(name, quick=quick, seed=seed, out=out, jobs=jobs, log=log))
-    # Experiments not re-run this time keep their previous results in the index.
-    for name, _ in describe_all():
-        if any(r["name"] == name for r in records):
-            continue
-        path = out / name / "results.json"
-        if path.is_file():
-            records.append(json.loads(path.read_text()))
-    order = [n for n, _ in describe_all()]
-    records.sort(key=lambda r: order.index(r["name"]))
-    found = {r["name"]: findings_of(out / r["name"]) for r in records}
+    for name in names():
+        if not only or name in only:
+            run_experiment(name, quick=quick, seed=seed, out=out, jobs=jobs, log=log)
+    return write_index(out)
+
+
+def write_index(out) -> Path:
+    """Write ``index.md`` and ``index.html`` from the ``results.json`` of every experiment folder in ``out``.
+
+    Experiments not re-run this time keep their previous results in the index. Returns the path of
+    ``index.html``.
+    """
+    out = Path(out)
+    folders = [out / name for name in names() if (out / name / "results.json").is_file()]
+    records = [json.loads((f / "results.json").read_text(encoding="utf-8")) for f in folders]
+    found = {r["name"]: findings_of(f) for r, f in zip(records, folders)}
     write_text(out / "index.md", _index_md(records, found))
     write_text(out / "index.html", _index_html(records, found))
     return out / "index.html"

@@ -69,11 +69,10 @@ def test_speed_vs_error_states_auto_efficiency_rank_from_the_timings():
 def test_report_index_carries_each_experiments_findings(tmp_path):
     reports = tmp_path / "reports"
     shutil.copytree(REPORTS, reports)
-    # Build the index from the committed folders without rerunning anything.
-    records = [json.loads((reports / n / "results.json").read_text()) for n in names()]
-    found = {n: findings_of(reports / n) for n in names()}
-    md, page = runner._index_md(records, found), runner._index_html(records, found)
+    runner.write_index(reports)  # from the committed folders, nothing rerun
+    md = (reports / "index.md").read_text(encoding="utf-8")
+    page = (reports / "index.html").read_text(encoding="utf-8")
     for n in names():
-        assert f"**Found:** {found[n]}." in md
-        assert f"<strong>Found:</strong> {html.escape(found[n])}.</p>" in page
-
+        found = findings_of(reports / n)
+        assert f"**Found:** {found}." in md
+        assert f"<strong>Found:</strong> {html.escape(found)}.</p>" in page
