@@ -704,10 +704,13 @@ def findings(record: dict, timings: dict) -> str:
     ranks = []
     for name, der in derived.items():
         a = der["auto"]
+        if not a:  # the preset rendered no auto combination on this scene
+            ranks.append(f"not rendered on {name}")
+            continue
         rank = f"{a['rank']}/{a['of']} on {name}"
         if a["rank"] > 1 and a["efficiency_vs_best"] is not None:
             rank += f" ({der['most_efficient']} {1 / a['efficiency_vs_best']:.2g}× as efficient)"
         ranks.append(rank)
-    on_front = sum(der["auto"]["points_on_front"] > 0 for der in derived.values())
+    on_front = sum(der["auto"].get("points_on_front", 0) > 0 for der in derived.values())
     return (text + f"; by measured efficiency 1/(MSE·t) at spp {spp} (timings.json, machine-dependent) it ranks "
             + ", ".join(ranks) + f", and lands on the Pareto front on {on_front} of {len(derived)}")

@@ -20,7 +20,8 @@ NAME = "ambient-vs-hemisphere"  # renders, shadow rays, dome sampling, probes: a
 
 def test_quick_rerun_reproduces_the_committed_results(tmp_path):
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    env.pop("NPY_DISABLE_CPU_FEATURES", None)
+    for var in ("NPY_DISABLE_CPU_FEATURES", "OPENBLAS_CORETYPE"):  # the command line's own settings apply
+        env.pop(var, None)
     cli = [sys.executable, "-c", "import sys; from radiometry.cli import main; sys.exit(main(sys.argv[1:]))"]
     subprocess.run([*cli, "run", NAME, "--quick", "--out", str(tmp_path)], check=True, env=env,
                    capture_output=True, timeout=300)
