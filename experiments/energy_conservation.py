@@ -353,20 +353,28 @@ def run(ctx) -> dict:
     }
 
 
+# The offenders the findings sentence names, in its order, when the preset measured them.
+FINDINGS_OFFENDERS = (
+    ("classic phong n=1: max R (grazing)", "the classic Phong lobe (n = 1) reaches R ="),
+    ("ward Dür α=0.2: max R (grazing)", "Dür's Ward (α = 0.2)"),
+    ("ward original α=0.5: max R (grazing)", "Ward's original (α = 0.5)"),
+    ("blinn-phong approx n=10: R(0°) = N_approx/N_exact", "the approximate Blinn-Phong normalization (n = 10)"),
+)
+GGX_LOSS = "ggx α=1: R(0°) = 1 − ln 2 (single scattering)"
+
+
 def findings(record: dict, timings: dict) -> str:
     """One sentence of what the run found, formatted from its ``results.json`` record (``timings`` unused)."""
     res = record["results"]
     off = {o["label"]: o for o in res["offenders"]}
-
-    def est(label):
-        o = off[label]
-        return f"{o['albedo']:.4g} ± {o['stderr']:.1g} at {o['theta']:g}°"
-
     failed = sum(r["claimed_but_failed"] for r in res["sweeps"])
-    ggx = off["ggx α=1: R(0°) = 1 − ln 2 (single scattering)"]
-    return (f"{failed} parameter sets of models that claim energy conservation violate it; the classic Phong lobe "
-            f"(n = 1) reaches R = {est('classic phong n=1: max R (grazing)')}, Dür's Ward (α = 0.2) "
-            f"{est('ward Dür α=0.2: max R (grazing)')}, Ward's original (α = 0.5) "
-            f"{est('ward original α=0.5: max R (grazing)')}, the approximate Blinn-Phong normalization (n = 10) "
-            f"{est('blinn-phong approx n=10: R(0°) = N_approx/N_exact')}; single-scattering GGX at α = 1 keeps "
-            f"{ggx['albedo']:.3f} ± {ggx['stderr']:.1g} at 0° (closed form 1 − ln 2 = {ggx['closed_form']:.3f})")
+    text = f"{failed} parameter sets of models that claim energy conservation violate it"
+    named = [f"{words} {off[label]['albedo']:.4g} ± {off[label]['stderr']:.1g} at {off[label]['theta']:g}°"
+             for label, words in FINDINGS_OFFENDERS if label in off]
+    if named:
+        text += "; " + ", ".join(named)
+    if GGX_LOSS in off:
+        g = off[GGX_LOSS]
+        text += (f"; single-scattering GGX at α = 1 keeps {g['albedo']:.3f} ± {g['stderr']:.1g} at 0° "
+                 f"(closed form 1 − ln 2 = {g['closed_form']:.3f})")
+    return text
