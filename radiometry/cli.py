@@ -545,9 +545,9 @@ def main(argv=None) -> int:
     from .cpu_dispatch import pin_numeric_dispatch
 
     retain_freed_memory()  # renders reuse their temporaries' pages (see radiometry.allocator)
-    note = pin_numeric_dispatch()  # same seed, same bits on other CPUs (see radiometry.cpu_dispatch)
-    if note:
-        print(note, file=sys.stderr)
+    # Same seed, same bits on other CPUs (see radiometry.cpu_dispatch); a no-op when a caller of main()
+    # imported numpy first, as the console script never does.
+    pin_numeric_dispatch()
     try:
         parser = build_parser()  # imports most of the library: a Ctrl-C here is common
         args, extra = parser.parse_known_args(argv)

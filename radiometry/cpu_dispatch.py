@@ -71,7 +71,7 @@ def _numpy_version() -> tuple[int, int]:
         return (0, 0)
 
 
-def pin_numeric_dispatch(environ=None, cpu_flags=None) -> str | None:
+def pin_numeric_dispatch(environ=None, cpu_flags=None) -> bool:
     """Set ``NPY_DISABLE_CPU_FEATURES`` and ``OPENBLAS_CORETYPE`` unless they are set already.
 
     Parameters
@@ -84,14 +84,15 @@ def pin_numeric_dispatch(environ=None, cpu_flags=None) -> str | None:
 
     Returns
     -------
-    str or None
-        A note when the settings cannot take effect (numpy already imported), else None.
+    bool
+        False, changing nothing, when numpy is imported already (its dispatch is fixed then: a program
+        that imports numpy before calling the command line's ``main`` keeps it); True otherwise.
     """
     environ = os.environ if environ is None else environ
     if "numpy" in sys.modules:
-        return "note: numpy was imported before its CPU dispatch could be fixed; results may differ by machine"
+        return False
     environ.setdefault("NPY_DISABLE_CPU_FEATURES",
                        AVX512_FEATURES["grouped" if _numpy_version() >= (2, 4) else "named"])
     if {"avx2", "fma"} <= (_cpu_flags() if cpu_flags is None else cpu_flags):
         environ.setdefault("OPENBLAS_CORETYPE", BLAS_CORE)
-    return None
+    return True
