@@ -420,6 +420,6 @@ def findings(record: dict, timings: dict) -> str:
              for name, c in confs.items()}
     slopes = [s for _, s in sobol.values()]
     return (f"independent points converge with mean fitted slopes {min(indep):.2f} to {max(indep):.2f} over the "
-            f"{len(confs)} probes (plain Monte Carlo: −0.5); scrambled Sobol' with each probe's best strategy at "
+            f"{len(confs)} probes (plain Monte Carlo: -0.5); scrambled Sobol' with each probe's best strategy at "
             f"{max(slopes):.2f} to {min(slopes):.2f} ("
             + ", ".join(f"{name}: {st} {s:.2f}" for name, (st, s) in sobol.items()) + ")")

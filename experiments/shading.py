@@ -637,12 +637,13 @@ def findings(record: dict, timings: dict) -> str:
     subs = sorted(by, key=int)
     lo, hi = subs[0], subs[-1]
     ranking = res["ranking_by_subdivision"]
-    firsts = sorted({r[0] for r in ranking.values()})
+    shown = {"flat": "flat", "gouraud": "Gouraud", "phong": "Phong"}
+    firsts = sorted({shown[r[0]] for r in ranking.values()})
     lasts = {m: [k for k in subs if ranking[k][-1] == m] for m in MODES}
     rmse = {m: by[lo][m]["rmse_vs_true_sphere"] for m in MODES}
     factor = (by[lo]["phong"]["rmse_vs_true_sphere"] / by[hi]["phong"]["rmse_vs_true_sphere"]) ** (
         1.0 / (int(hi) - int(lo))) if hi != lo else None
-    worst = "; ".join(f"{m} worst at subdivision {', '.join(k)}" for m, k in lasts.items() if k)
+    worst = "; ".join(f"{shown[m]} worst at subdivision {', '.join(k)}" for m, k in lasts.items() if k)
     bary = res["barycentrics"][0]
     return (f"against the true sphere, {' and '.join(firsts)} closest at every subdivision (Phong RMSE "
             f"{rmse['phong']:.3f} at {by[lo]['faces']} triangles, {by[hi]['phong']['rmse_vs_true_sphere']:.1g} at "

@@ -45,7 +45,6 @@ AVX512_FEATURES = {
     "named": "AVX512F AVX512CD AVX512_KNL AVX512_KNM AVX512_SKX AVX512_CLX AVX512_CNL AVX512_ICL AVX512_SPR",
 }
 
-
 # OpenBLAS's kernels for AVX2 + FMA CPUs (Intel since Haswell, AMD since Zen; Zen maps to them already).
 BLAS_CORE = "Haswell"
 
