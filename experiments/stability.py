@@ -41,6 +41,17 @@ from radiometry.io import write_json  # noqa: E402
 NAME = "stability"
 DESCRIPTION = "Hard-case grid: NaN/inf/negative counts of every model at edge parameters and directions; errors vs mpmath"
 
+# Values that measure rounding errors themselves (errors against mpmath and the closed forms, their floors,
+# ratios and where the worst occurs): another C library's last-ulp differences move them by their own size,
+# so a comparison between machines checks only their structure, counts and verdicts (experiments.reproducibility).
+ROUNDING_ERROR_PATHS = (
+    "/results/references",
+    "/results/closed_forms",
+    "/headline/worst relative error vs mpmath",
+    "/headline/worst error / error floor",
+    "/headline/worst closed-form relative error",
+)
+
 PRESETS = {
     "quick": {"albedo_samples": 64, "grid_sets": None, "reference": "edges", "max_sets": 5, "reference_pairs": "near-mirror", "dps": 34},
     "full": {"albedo_samples": 1024, "grid_sets": None, "reference": "all", "max_sets": 1000, "reference_pairs": "near-mirror+grid",
@@ -410,3 +421,19 @@ def run(ctx) -> dict:
         "closed_forms": closed,
         "mpmath": have_mp,
     })
+
+
+def findings(record: dict, timings: dict) -> str:
+    """One sentence of what the run found, formatted from its ``results.json`` record (``timings`` unused)."""
+    res = record["results"]
+    t = res["totals"]
+    bad = sum(t[f"{k}_{kind}"] for k in ("eval", "pdf", "sample", "albedo") for kind in ("nonfinite", "negative"))
+    pairs = sum(g["evaluated"]["pairs"] for g in res["grid"])
+    samples = sum(g["evaluated"]["samples"] for g in res["grid"])
+    text = f"{bad} non-finite or negative values over {pairs} pairs and {samples} samples"
+    if res["references"]:
+        w = max(res["references"], key=lambda r: r["max_relative_error"])
+        within = "within" if w["max_relative_error"] <= w["floor_at_worst"] else "above"
+        text += (f"; worst error {w['max_relative_error']:.2g} against mpmath ({w['model']} {_short(w['params'])} "
+                 f"{w['part']}), {within} its conditioning floor {w['floor_at_worst']:.2g}")
+    return text
