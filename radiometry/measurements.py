@@ -29,9 +29,10 @@ dark subtraction a Gaussian reading of a small signal can be), and
 clipping them would bias a fit. Only grey (single-channel) readings are
 supported: fit one colour channel at a time.
 
-Lines starting with ``#`` are comments; ``# key: value`` lines before the
-header become the table's ``meta`` (provenance, e.g. the simulated model and seed) and are
-written back. Every problem raises :class:`MeasurementError` (a
+Cells are plain decimal numbers (ASCII digits, optional sign, point and
+exponent). Lines starting with ``#`` are comments; ``# key: value`` lines
+before the header become the table's ``meta`` (provenance, e.g. the
+simulated model and seed; each key once) and are written back. Every problem raises :class:`MeasurementError` (a
 ``ValueError``) naming the row, the line and the column.
 
 References
@@ -72,6 +73,10 @@ _COMPANIONS = tuple(c for c in KINDS.values() if c)
 _ALLOWED = ANGLE_COLUMNS + VECTOR_COLUMNS + tuple(KINDS) + _COMPANIONS + ("sigma",)
 _RGB_SUFFIXES = ("_r", "_g", "_b")
 _UNIT_SLACK = 4.0 * np.finfo(np.float64).eps
+# A plain decimal number. float() also takes "1_000", fullwidth and other
+# scripts' digits ("１２" is 12.0): a cell in those forms is more likely a
+# mistake than a measurement, so it is refused rather than reinterpreted.
+_DECIMAL = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?", re.ASCII)
 
 
 class MeasurementError(ValueError):
@@ -352,6 +357,9 @@ def _split(text, source):
         if stripped.startswith("#"):
             key, sep, value = stripped[1:].partition(":")
             if sep and header is None and key.strip():
+                if key.strip() in meta:
+                    raise MeasurementError(f"{source}: line {number}: metadata key {key.strip()!r} given twice "
+                                           "(each '# key: value' line before the header names a different key)")
                 meta[key.strip()] = value.strip()
             continue
         try:
@@ -420,6 +428,11 @@ def _number(cell, source, r, line, name):
     if not math.isfinite(x):
         raise MeasurementError(f"{source}: row {r + 1} (line {line}), column {name!r}: must be finite, got {x}",
                                row=r, column=name)
+    if not _DECIMAL.fullmatch(cell.strip()):
+        raise MeasurementError(
+            f"{source}: row {r + 1} (line {line}), column {name!r}: {cell.strip()!r} is not a plain decimal number "
+            "(ASCII digits, an optional sign, point and exponent; no '_' or other scripts' digits)",
+            row=r, column=name)
     return x
 
 
