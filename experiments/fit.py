@@ -12,7 +12,10 @@ emcee (Poisson likelihood). The experiment reports
   confidence intervals on the observed coverage);
 * misspecification: isotropic Blinn-Phong fitted to the same data, ranked
   against GGX by WAIC (Watanabe 2010) with BIC alongside, and its misfit at
-  grazing angles as the RMS standardized residual there;
+  grazing angles as the RMS standardized residual there; each fit's
+  chi-square per degree of freedom and posterior predictive p-value
+  (Gelman, Meng & Stern 1996), which flags Blinn-Phong as misspecified,
+  and the p-values of the calibration fits;
 * cost: seconds per 1000 log-probability evaluations of each model and the
   share spent building models (one validated model per walker).
 
@@ -34,7 +37,7 @@ from scipy import stats
 
 from radiometry import gonio
 from radiometry.brdfs import make_brdf
-from radiometry.fit import ConvergenceWarning, FitModel, compare, fit
+from radiometry.fit import ConvergenceWarning, FitModel, MisspecificationWarning, compare, fit
 from radiometry.io import write_json
 
 NAME = "fit"
@@ -68,11 +71,13 @@ def _coverage_one(job):
     with warnings.catch_warnings():
         # Short chains by design; their convergence is reported, not fatal.
         warnings.simplefilter("ignore", ConvergenceWarning)
+        # Recorded in the results as the p-values of these fits.
+        warnings.simplefilter("ignore", MisspecificationWarning)
         r = fit(table, FitModel("ggx"), walkers=walkers, steps=steps, seed=fit_seed, map_starts=2, waic_draws=10)
     covered = {f"{n}@{lv}": bool(r.interval(n, lv)[0] <= v <= r.interval(n, lv)[1])
                for n, v in TRUTH.items() for lv in LEVELS}
     z = {n: (r.summary[n]["median"] - v) / r.summary[n]["sd"] for n, v in TRUTH.items()}
-    return covered, z, r.diagnostics["converged"]
+    return covered, z, r.diagnostics["converged"], r.goodness_of_fit["ppc_p_value"]
 
 
 def _grazing_rms(result, table, seed) -> dict:
@@ -126,9 +131,11 @@ def run(ctx) -> dict:
 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", ConvergenceWarning)
+        warnings.simplefilter("always", MisspecificationWarning)
         ggx = fit(table, FitModel("ggx"), walkers=preset["walkers"], steps=preset["steps"], seed=ggx_seed)
         bp = fit(table, FitModel("blinn-phong"), walkers=preset["walkers"], steps=preset["steps"], seed=bp_seed)
     convergence_warnings = [str(w.message) for w in caught if issubclass(w.category, ConvergenceWarning)]
+    misspecification_warnings = [str(w.message) for w in caught if issubclass(w.category, MisspecificationWarning)]
     ranking = compare(ggx, bp)
 
     ctx.figure(ggx.corner_figure(truths=TRUTH), "corner_ggx",
@@ -202,13 +209,17 @@ def run(ctx) -> dict:
                  "axes_deg": {k: list(v) for k, v in preset["axes"].items()}},
         "settings": {k: preset[k] for k in ("walkers", "steps", "datasets", "coverage_walkers", "coverage_steps")},
         "ggx": {"posterior": _summary_of(ggx, TRUTH), "map": ggx.map, "corr": ggx.corr.tolist(),
-                "criteria": ggx.criteria, "diagnostics": ggx.diagnostics, "all_inside_95": inside95},
+                "criteria": ggx.criteria, "diagnostics": ggx.diagnostics, "all_inside_95": inside95,
+                "goodness_of_fit": ggx.goodness_of_fit, "held": ggx.fit_model.held},
         "blinn_phong": {"posterior": _summary_of(bp), "map": bp.map, "criteria": bp.criteria,
-                        "diagnostics": bp.diagnostics, "notes": bp.fit_model.notes},
+                        "diagnostics": bp.diagnostics, "notes": bp.fit_model.notes,
+                        "goodness_of_fit": bp.goodness_of_fit, "held": bp.fit_model.held},
         "comparison": ranking.to_dict(),
         "criterion": "waic (BIC and AIC alongside)",
         "grazing_rms_residual": grazing,
         "coverage": coverage,
         "coverage_converged_fraction": float(np.mean([o[2] for o in outcomes])),
         "convergence_warnings": convergence_warnings,
+        "misspecification_warnings": misspecification_warnings,
+        "coverage_ppc_p_values": [o[3] for o in outcomes],
     }

@@ -325,14 +325,23 @@ def _cmd_gonio(args) -> int:
 def _cmd_fit(args) -> int:
     from pathlib import Path
 
-    from .fit import FitModel, fit
+    import warnings
+
+    from .fit import FitModel, MisspecificationWarning, fit
     from .io import write_json
     from .measurements import read_csv
 
     _check_writable(args.out, "--out", folder=True)
     table = read_csv(args.data)
     model = FitModel(args.model, fit=args.fit, fixed=_parse_fix(args.fix))
-    result = fit(table, model, walkers=args.walkers, steps=args.steps, seed=args.seed, progress=args.progress)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", MisspecificationWarning)  # printed below as one line
+        result = fit(table, model, walkers=args.walkers, steps=args.steps, seed=args.seed, progress=args.progress)
+    gof = result.goodness_of_fit
+    for note in model.held_notes() + model.notes + ([gof["note"]] if gof["note"] else []):
+        print(f"radiometry fit: note: {note}", file=sys.stderr)
+    if gof["misspecified"]:
+        print(f"radiometry fit: warning: {gof['warning']}", file=sys.stderr)
     out = Path(args.out)
     summary = result.to_dict()
     summary["data"] = str(args.data)
@@ -349,6 +358,8 @@ def _cmd_fit(args) -> int:
         print(f"{result.likelihood} likelihood, {c['n_data']} rows: WAIC {c['waic']:.2f} ± {c['waic_se']:.2f}, "
               f"BIC {c['bic']:.2f}; acceptance {d['acceptance_mean']:.2f}, chain {d['chain_over_tau']:.0f} τ"
               f"{'' if d['converged'] else ' (NOT converged)'}")
+        print(f"goodness of fit: chi2/dof {gof['chi2_per_dof']:.3g} over {gof['dof']} dof at the optimum, "
+              f"posterior predictive p {gof['ppc_p_value']:.3g}{' (MISSPECIFIED)' if gof['misspecified'] else ''}")
         print(f"wrote {out / 'fit.json'}, {out / 'corner.png'}, {out / 'predictive.png'}")
     return 0
 

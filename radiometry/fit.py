@@ -32,6 +32,19 @@ come from the integrated autocorrelation time τ (Sokal 1997, the windowed
 estimator of :func:`emcee.autocorr.integrated_time`); a chain shorter than
 50 τ raises :class:`ConvergenceWarning` and is flagged in the result.
 
+Every fit checks its model against the data: the chi-square
+Σ ((y_j − m_j) / sd_j)² at the maximum a posteriori point under the noise
+model (sd_j = σ_j, σ_rel m_j or sqrt(m_j)) per degree of freedom N − K, and
+the posterior predictive p-value of that discrepancy (Gelman, Meng & Stern
+1996); p < :data:`MISFIT_P` raises :class:`MisspecificationWarning` and is
+flagged in the result. Parameters neither fitted nor fixed are held at the
+model's defaults and listed (:attr:`FitModel.held`).
+
+The likelihood is evaluated one walker at a time over blocks of
+:data:`EVAL_ROWS` rows, and many-draw computations over blocks of
+:data:`BLOCK_ELEMENTS` predictions, so memory does not grow with walkers ×
+rows; a table that fits in one block gives the bits of a single pass.
+
 Models are compared (:func:`compare`) by WAIC (Watanabe 2010), computed
 from the pointwise log-likelihood over posterior draws, with the standard
 error of the difference (Vehtari, Gelman & Gabry 2017); BIC and AIC from the
@@ -50,6 +63,8 @@ Watanabe (2010), "Asymptotic Equivalence of Bayes Cross Validation and
 Widely Applicable Information Criterion in Singular Learning Theory", JMLR 11.
 Gelman, Hwang, Vehtari (2014), "Understanding predictive information
 criteria for Bayesian models", Stat. Comput. 24 (lppd, p_WAIC).
+Gelman, Meng, Stern (1996), "Posterior predictive assessment of model
+fitness via realized discrepancies", Statistica Sinica 6(4).
 Vehtari, Gelman, Gabry (2017), "Practical Bayesian model evaluation using
 leave-one-out cross-validation and WAIC", Stat. Comput. 27 (se of ΔWAIC).
 Schwarz (1978), "Estimating the Dimension of a Model", Ann. Stat. 6(2) (BIC).
@@ -76,6 +91,7 @@ from .measurements import MeasurementTable
 
 __all__ = [
     "ConvergenceWarning",
+    "MisspecificationWarning",
     "PRIOR_KINDS",
     "CRITERIA",
     "Prior",
@@ -99,6 +115,15 @@ LOG_FLOOR = 1e-4
 INFINITE_CLIP = 1e6
 #: Default prior of the relative noise: σ_rel from 1e-4 to 1, log-uniform.
 LOG_SIGMA_PRIOR = ("uniform", math.log(1e-4), 0.0)
+#: Rows per BRDF evaluation of one walker: bounds the likelihood's working
+#: memory (a few arrays of this many floats per walker) for any table size.
+EVAL_ROWS = 2**15
+#: Predictions (draws × rows) per block of a many-draw computation (WAIC,
+#: predictive check, predictive bands): 8 MB per float64 array.
+BLOCK_ELEMENTS = 2**20
+#: A posterior predictive p-value below this flags the model as unable to
+#: explain the data (:class:`MisspecificationWarning`).
+MISFIT_P = 0.01
 # Walkers start this fraction of the prior width (in x) around the optimum.
 _BALL = 1e-4
 # A walker accepting fewer proposals than this is stuck.
@@ -109,6 +134,17 @@ _PERCENTILES = {"p2.5": 2.5, "p16": 16.0, "median": 50.0, "p84": 84.0, "p97.5": 
 
 class ConvergenceWarning(UserWarning):
     """The chain is too short for its autocorrelation time, or walkers are stuck."""
+
+
+class MisspecificationWarning(UserWarning):
+    """The posterior predictive check rejects the model: it cannot explain the data."""
+
+
+_NOISE_MODELS = {
+    "gaussian": "Gaussian, sd sigma_j from the table's sigma column",
+    "gaussian-relative": "Gaussian, sd sigma_rel * m_j with sigma_rel = exp(log_sigma) fitted",
+    "poisson": "Poisson, variance m_j (Pearson chi-square)",
+}
 
 
 @dataclass(frozen=True)
@@ -173,19 +209,28 @@ class FitModel:
         Parameters to infer; default every numeric parameter not in
         ``fixed``. RGB-capable parameters are inferred as grey scalars.
     fixed : dict, optional
-        Values of the other parameters (numeric or choice); the model's
-        defaults for those not given.
+        Values of the other parameters (numeric or choice). A parameter
+        neither fitted nor fixed is held at the model's default and listed
+        in :attr:`held`.
     priors : dict, optional
         ``name -> ("uniform", lo, hi) | ("log-uniform", lo, hi)`` for fitted
-        parameters and ``log_sigma`` (used when the table has no sigma).
-        Default: the parameter's range, log-uniform where its spec says
-        ``log``; bounds a prior cannot take (0 for log-uniform, infinite)
-        are replaced and the replacement is recorded in :attr:`notes`.
+        parameters and ``log_sigma`` (sampled only for a table without
+        sigma; building the posterior of any other table with it given is
+        an error, :attr:`log_sigma_prior_given`). Default: the parameter's
+        range, log-uniform where its spec says ``log``; bounds a prior
+        cannot take (0 for log-uniform, infinite) are replaced and the
+        replacement is recorded in :attr:`notes`.
 
     Attributes
     ----------
     names : list of str
         The fitted BRDF parameters, in order.
+    fixed : dict
+        The validated fixed values.
+    held : dict
+        ``name -> default`` of every parameter neither fitted nor fixed
+        (choice parameters included): the values the fit holds them at
+        without being told to.
     priors : dict of str to Prior
         Including ``log_sigma``.
     notes : list of str
@@ -229,6 +274,7 @@ class FitModel:
             raise ValueError(f"{model_name}: a parameter is listed twice in fit: {names}")
         self.names = names
         self.fixed = fixed
+        self.held = {n: s.default for n, s in specs.items() if n not in names and n not in fixed}
         self.notes: list[str] = []
         priors = dict(priors or {})
         extra = set(priors) - set(names) - {"log_sigma"}
@@ -246,6 +292,7 @@ class FitModel:
                 prior = self._default_prior(spec)
             self.priors[name] = prior
         self.priors["log_sigma"] = _as_prior("log_sigma", priors.get("log_sigma", LOG_SIGMA_PRIOR))
+        self.log_sigma_prior_given = "log_sigma" in priors
 
     def _default_prior(self, spec) -> Prior:
         kind = "log-uniform" if spec.log else "uniform"
@@ -266,11 +313,17 @@ class FitModel:
         """The log-posterior of this model for ``table``."""
         return Posterior(self, table)
 
+    def held_notes(self) -> list[str]:
+        """One line per held parameter, naming its value and how to choose another."""
+        return [f"{self.model_name}: {n} is neither fitted nor fixed: held at its default {v!r} "
+                f"(fix it, e.g. {n}={v}, or fit it)" for n, v in self.held.items()]
+
     def to_dict(self) -> dict:
         return {
             "model": self.model_name,
             "fit": list(self.names),
             "fixed": dict(self.fixed),
+            "held": dict(self.held),
             "priors": {k: list(p.to_tuple()) for k, p in self.priors.items()},
             "notes": list(self.notes),
         }
@@ -282,7 +335,7 @@ class Posterior:
     Callable on ``X (W, K)`` in sampling coordinates (emcee's
     ``vectorize=True``), returning ``(W,)``. Each walker builds its model
     (a validated frozen dataclass, so one construction per walker) and
-    evaluates it on every row at once.
+    evaluates it on blocks of rows (:meth:`blocks`).
 
     Attributes
     ----------
@@ -309,6 +362,10 @@ class Posterior:
             self.likelihood = "gaussian"
         else:
             self.likelihood = "gaussian-relative"
+        if fit_model.log_sigma_prior_given and self.likelihood != "gaussian-relative":
+            raise ValueError(f"{fit_model.model_name}: a prior for log_sigma was given, but the table's noise is "
+                             f"known ({'Poisson counts' if self.likelihood == 'poisson' else 'its sigma column'}): "
+                             "log_sigma is sampled only for tables without sigma; drop that prior")
         self.names = list(fit_model.names) + (["log_sigma"] if self.likelihood == "gaussian-relative" else [])
         priors = [fit_model.priors[n] for n in self.names]
         self.priors = dict(zip(self.names, priors))
@@ -350,74 +407,138 @@ class Posterior:
         X = np.atleast_2d(X)
         return np.all((X >= self.lower) & (X <= self.upper), axis=1)
 
-    def model_rows(self, X) -> tuple[np.ndarray, np.ndarray]:
-        """Predicted readings m = s f_r ``(W, N)`` and validity ``(W,)``.
+    def models(self, X) -> list:
+        """One BRDF per walker of ``X (W, K)``; None outside the box or where the model refuses.
 
-        Invalid walkers (outside the box, refused by the model) get NaN rows.
+        Each is a validated frozen dataclass, built once and evaluated on
+        every block of rows.
         """
         X = np.atleast_2d(np.asarray(X, dtype=np.float64))
         V = self.to_natural(X)
-        ok = self.inside(X)
-        out = np.full((len(X), len(self._y)), np.nan)
+        out = [None] * len(X)
         fixed, names, cls = self.fit_model.fixed, self.fit_model.names, self.fit_model.cls
-        for w in np.flatnonzero(ok):
+        for w in np.flatnonzero(self.inside(X)):
             t0 = time.perf_counter()
             try:
-                model = cls(**fixed, **{n: float(v) for n, v in zip(names, V[w, : self._nb])})
+                out[w] = cls(**fixed, **{n: float(v) for n, v in zip(names, V[w, : self._nb])})
             except ValueError:  # a cross-parameter constraint (kd + ks <= 1)
-                ok[w] = False
                 continue
-            t1 = time.perf_counter()
-            out[w] = self._s * model.eval(self._wo, self._wi)
-            self.construct_seconds += t1 - t0
-        return out, ok
+            self.construct_seconds += time.perf_counter() - t0
+        return out
 
-    def log_likelihood_rows(self, X) -> np.ndarray:
-        """Pointwise log-likelihood ``(W, N)``; rows of -inf for invalid walkers."""
-        X = np.atleast_2d(np.asarray(X, dtype=np.float64))
-        m, ok = self.model_rows(X)
-        y = self._y
+    def blocks(self, models):
+        """Predicted readings m = s f_r of ``models``, one block of rows at a time.
+
+        A block holds at most :data:`BLOCK_ELEMENTS` predictions and
+        :data:`EVAL_ROWS` rows, so the working memory does not grow with
+        the table; its size depends only on ``len(models)``, so equal
+        inputs give equal bits.
+
+        Yields
+        ------
+        rows : slice
+            The block's rows of the table.
+        m : (S, n) float
+            Predictions of each model; NaN for a model that is None.
+        """
+        n = len(self._y)
+        step = max(1, min(EVAL_ROWS, BLOCK_ELEMENTS // max(len(models), 1)))
+        for start in range(0, n, step):
+            rows = slice(start, min(start + step, n))
+            m = np.full((len(models), rows.stop - start), np.nan)
+            for w, model in enumerate(models):
+                if model is not None:
+                    m[w] = self._s[rows] * model.eval(self._wo[rows], self._wi[rows])
+            yield rows, m
+
+    def block_log_likelihood(self, m, X, rows) -> np.ndarray:
+        """Pointwise log-likelihood ``(S, n)`` of predictions ``m (S, n)`` for ``rows``.
+
+        ``X (S, K)`` supplies ``log_sigma`` for the relative-noise
+        likelihood. NaN predictions (no model) and every non-finite value
+        become -inf.
+        """
+        y, const = self._y[rows], self._const[rows]
         with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
             if self.likelihood == "gaussian":
-                ll = -0.5 * ((y - m) / self._sigma) ** 2 + self._const
+                ll = -0.5 * ((y - m) / self._sigma[rows]) ** 2 + const
             elif self.likelihood == "poisson":
                 good = m >= 0
                 mm = np.where(good, m, 0.0)
-                ll = np.where(good, xlogy(y, mm) - mm + self._const, -np.inf)
+                ll = np.where(good, xlogy(y, mm) - mm + const, -np.inf)
             else:
                 sigma = np.exp(X[:, -1:]) * m
                 good = sigma > 0
                 safe = np.where(good, sigma, 1.0)
-                ll = np.where(good, -0.5 * ((y - m) / safe) ** 2 - np.log(safe) + self._const, -np.inf)
-        ll = np.where(np.isfinite(ll) | (ll == -np.inf), ll, -np.inf)
-        ll[~ok] = -np.inf
-        return ll
+                ll = np.where(good, -0.5 * ((y - m) / safe) ** 2 - np.log(safe) + const, -np.inf)
+        return np.where(np.isfinite(ll) | (ll == -np.inf), ll, -np.inf)
+
+    def log_likelihood_rows(self, X) -> np.ndarray:
+        """Pointwise log-likelihood ``(W, N)``; rows of -inf for invalid walkers.
+
+        The result itself is W × N floats: for large tables use
+        :meth:`blocks` and :meth:`block_log_likelihood`.
+        """
+        X = np.atleast_2d(np.asarray(X, dtype=np.float64))
+        parts = [self.block_log_likelihood(m, X, rows) for rows, m in self.blocks(self.models(X))]
+        return np.concatenate(parts, axis=1)
 
     def __call__(self, X) -> np.ndarray:
-        """Log-posterior ``(W,)`` of walkers ``X (W, K)`` (unnormalized: 0 + log L in the box)."""
+        """Log-posterior ``(W,)`` of walkers ``X (W, K)`` (unnormalized: 0 + log L in the box).
+
+        Each walker is summed on its own over blocks of :data:`EVAL_ROWS`
+        rows, in row order: its value does not depend on the other walkers
+        of the call, and memory does not grow with the table.
+        """
         t0 = time.perf_counter()
-        X = np.atleast_2d(X)
-        out = np.sum(self.log_likelihood_rows(X), axis=1)
+        X = np.atleast_2d(np.asarray(X, dtype=np.float64))
+        out = np.full(len(X), -np.inf)
+        for w, model in enumerate(self.models(X)):
+            if model is None:
+                continue
+            total = 0.0
+            for rows, m in self.blocks([model]):
+                total += np.sum(self.block_log_likelihood(m, X[w : w + 1], rows))
+                if total == -np.inf:
+                    break
+            out[w] = total
         self.evaluations += len(X)
         self.seconds += time.perf_counter() - t0
         return out
 
-    def replicate(self, X, rng) -> tuple[np.ndarray, np.ndarray]:
-        """Noise-free predictions and replicated readings ``(S, N)`` for draws ``X (S, K)``.
+    def noise_sd(self, m, X, rows) -> np.ndarray:
+        """Standard deviation ``(S, n)`` of a reading with mean ``m (S, n)``: the noise model.
 
-        Replicated readings are drawn from the likelihood (posterior
-        predictive): Gaussian with σ_j, with σ_rel m_j, or Poisson.
+        σ_j (gaussian), σ_rel m_j with σ_rel = exp(log_sigma) of ``X (S, K)``
+        (gaussian-relative) or sqrt(m_j) (poisson).
         """
-        m, ok = self.model_rows(X)
-        if not ok.all():
-            raise ValueError("posterior draws must lie inside the prior and satisfy the model's constraints")
-        if self.likelihood == "poisson":
-            return m, rng.poisson(m).astype(np.float64)
         if self.likelihood == "gaussian":
-            sigma = np.broadcast_to(self._sigma, m.shape)
-        else:
-            sigma = np.exp(np.asarray(X)[:, -1:]) * m
-        return m, m + sigma * rng.standard_normal(m.shape)
+            return np.broadcast_to(self._sigma[rows], m.shape)
+        if self.likelihood == "poisson":
+            return np.sqrt(m)
+        return np.exp(np.asarray(X)[:, -1:]) * m
+
+    def replicate(self, m, X, rows, rng) -> np.ndarray:
+        """Replicated readings ``(S, n)`` drawn from the likelihood at predictions ``m (S, n)``.
+
+        Gaussian with σ_j or σ_rel m_j, or Poisson (posterior predictive
+        when ``m`` comes from posterior draws ``X (S, K)``).
+        """
+        if self.likelihood == "poisson":
+            return rng.poisson(m).astype(np.float64)
+        return m + self.noise_sd(m, X, rows) * rng.standard_normal(m.shape)
+
+    def chi_square(self, y, m, X, rows) -> np.ndarray:
+        """Σ_j ((y_j − m_j) / sd_j)² over the block, per draw: ``(S,)``.
+
+        The discrepancy of Gelman, Meng & Stern (1996), with sd from
+        :meth:`noise_sd`; a row with sd = 0 (a Poisson mean of 0) adds 0
+        when it reads exactly its mean and inf otherwise.
+        """
+        sd = self.noise_sd(m, X, rows)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            z2 = np.where(sd > 0, ((y - m) / np.where(sd > 0, sd, 1.0)) ** 2, np.where(y == m, 0.0, np.inf))
+        return np.sum(z2, axis=1)
 
 
 @dataclass(eq=False)
@@ -460,6 +581,14 @@ class FitResult:
     data_id : str
         Fingerprint of the fitted table (``compare`` requires equal ones).
     seed : int or None
+    chain_settings : dict
+    goodness_of_fit : dict
+        ``chi2`` Σ ((y − m) / sd)² at the maximum a posteriori point under
+        ``noise_model``, ``dof`` = N − K, ``chi2_per_dof``; the posterior
+        predictive p-value ``ppc_p_value`` of that discrepancy over
+        ``ppc_draws`` draws (Gelman, Meng & Stern 1996), ``threshold``,
+        ``misspecified`` (p below it), ``warning`` (its text or None) and
+        ``note`` (what the check cannot see, or None).
     """
 
     fit_model: FitModel
@@ -478,6 +607,7 @@ class FitResult:
     data_id: str
     seed: int | None = None
     chain_settings: dict = field(default_factory=dict)
+    goodness_of_fit: dict = field(default_factory=dict)
 
     @property
     def model_name(self) -> str:
@@ -505,6 +635,7 @@ class FitResult:
             "criteria": self.criteria,
             "diagnostics": self.diagnostics,
             "timing": self.timing,
+            "goodness_of_fit": self.goodness_of_fit,
             "data_id": self.data_id,
         }
         if include_chain:
@@ -579,21 +710,29 @@ class FitResult:
         idx = _spread(len(self.samples), draws)
         # Clipped: exp then log may round a draw an ulp past a bound of the box.
         x = np.clip(post.to_x(self.samples[idx]), post.lower, post.upper)
-        m, rep = post.replicate(x, np.random.default_rng(seed))
-        s = table.scale()
-        f, frep = m / s, rep / s
-        sd = np.std(rep, axis=0, ddof=1)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            residual = np.where(sd > 0, (table.value - rep.mean(axis=0)) / np.where(sd > 0, sd, 1.0), 0.0)
+        models = post.models(x)
+        if any(model is None for model in models):
+            raise ValueError("posterior draws must lie inside the prior and satisfy the model's constraints")
+        rng = np.random.default_rng(seed)
+        scale = table.scale()
+        out = {"data": table.f_r()}
         q = np.percentile
-        return {
-            "data": table.f_r(),
-            "median": np.median(f, axis=0),
-            "lo68": q(f, 16, axis=0), "hi68": q(f, 84, axis=0),
-            "pred_lo95": q(frep, 2.5, axis=0), "pred_lo68": q(frep, 16, axis=0),
-            "pred_hi68": q(frep, 84, axis=0), "pred_hi95": q(frep, 97.5, axis=0),
-            "residual": residual,
-        }
+        for rows, m in post.blocks(models):
+            rep = post.replicate(m, x, rows, rng)
+            f, frep = m / scale[rows], rep / scale[rows]
+            sd = np.std(rep, axis=0, ddof=1)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                residual = np.where(sd > 0, (table.value[rows] - rep.mean(axis=0)) / np.where(sd > 0, sd, 1.0), 0.0)
+            block = {
+                "median": np.median(f, axis=0),
+                "lo68": q(f, 16, axis=0), "hi68": q(f, 84, axis=0),
+                "pred_lo95": q(frep, 2.5, axis=0), "pred_lo68": q(frep, 16, axis=0),
+                "pred_hi68": q(frep, 84, axis=0), "pred_hi95": q(frep, 97.5, axis=0),
+                "residual": residual,
+            }
+            for k, v in block.items():
+                out.setdefault(k, np.empty(len(table)))[rows] = v
+        return out
 
     def predictive_figure(self, table: MeasurementTable, *, draws: int = 200, seed=0):
         """Fitted lobes against the data in the plane of incidence, and residuals.
@@ -672,6 +811,7 @@ def fit(
     progress: bool = False,
     map_starts: int = 6,
     waic_draws: int = 1000,
+    ppc_draws: int = 1000,
 ) -> FitResult:
     """Infer the parameters of ``fit_model`` from ``table`` with emcee.
 
@@ -696,6 +836,9 @@ def fit(
         Nelder-Mead starts (the best of 32 K prior draws).
     waic_draws : int
         Posterior samples for WAIC.
+    ppc_draws : int
+        Posterior samples for the posterior predictive check (>= 100, so
+        that a p-value below :data:`MISFIT_P` can be resolved).
 
     Returns
     -------
@@ -705,6 +848,9 @@ def fit(
     -----
     ConvergenceWarning
         When the chain is shorter than 50 τ_max or a walker is stuck.
+    MisspecificationWarning
+        When the posterior predictive p-value is below :data:`MISFIT_P`:
+        the intervals are then conditional on a model the data reject.
 
     Raises
     ------
@@ -715,7 +861,7 @@ def fit(
     import emcee
 
     for name, value, least in (("walkers", walkers, 2), ("steps", steps, 10), ("map_starts", map_starts, 1),
-                               ("waic_draws", waic_draws, 10)):
+                               ("waic_draws", waic_draws, 10), ("ppc_draws", ppc_draws, 100)):
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < least:
             raise ValueError(f"{name} must be an integer >= {least}, got {value!r}")
     post = fit_model.posterior(table)
@@ -724,7 +870,8 @@ def fit(
         raise ValueError(f"walkers must be >= 2 × {k} parameters = {2 * k}, got {walkers}")
     hdf = _hdf_backend(backend, walkers, k)
     rng = np.random.default_rng(seed)
-    map_rng, ball_rng = rng.spawn(2)
+    # A third child leaves the first two, and so the chain, as they were.
+    map_rng, ball_rng, ppc_rng = rng.spawn(3)
     emcee_state = np.random.RandomState(np.random.MT19937(int(rng.integers(2**63))))
     t_start = time.perf_counter()
 
@@ -771,6 +918,9 @@ def fit(
         x_map, lp_map = chain[w], float(all_lp[w])
     samples = post.to_natural(x_flat)
     criteria, pointwise = _criteria(post, x_flat, lp_map, waic_draws)
+    gof = _goodness_of_fit(post, x_map, x_flat, ppc_draws, ppc_rng)
+    if gof["misspecified"]:
+        warnings.warn(MisspecificationWarning(gof["warning"]), stacklevel=2)
     t_end = time.perf_counter()
 
     return FitResult(
@@ -809,6 +959,7 @@ def fit(
         data_id=_fingerprint(table),
         seed=seed if isinstance(seed, (int, np.integer)) else None,
         chain_settings={"walkers": walkers, "steps": steps, "backend": None if backend is None else str(backend)},
+        goodness_of_fit=gof,
     )
 
 
@@ -926,6 +1077,11 @@ def _optimum(post: Posterior, rng, starts: int) -> tuple[np.ndarray, float]:
 
 def _ball(post: Posterior, x0, walkers, rng) -> np.ndarray:
     """Walkers in a small Gaussian ball around ``x0``, reflected into the prior, all finite."""
+    outside = np.flatnonzero((x0 < post.lower) | (x0 > post.upper))
+    if len(outside):
+        j = outside[0]
+        raise ValueError(f"{post.fit_model.model_name}: the walkers' start {post.names[j]} = "
+                         f"{post.to_natural(x0)[j]:g} lies outside its prior {post.priors[post.names[j]].to_tuple()}")
     width = post.upper - post.lower
     p = np.empty((walkers, post.ndim))
     todo = np.arange(walkers)
@@ -962,11 +1118,13 @@ def _criteria(post: Posterior, x_flat, max_ll, draws) -> tuple[dict, np.ndarray]
     WAIC = −2 Σ_j (lppd_j − p_WAIC,j), on the deviance scale of BIC and AIC
     (Gelman, Hwang & Vehtari 2014, eqs. 5, 11, 13).
     """
-    idx = _spread(len(x_flat), draws)
-    ll = post.log_likelihood_rows(x_flat[idx])  # (S, N)
-    s, n = ll.shape
-    lppd = logsumexp(ll, axis=0) - math.log(s)
-    p_waic = np.var(ll, axis=0, ddof=1)
+    X = x_flat[_spread(len(x_flat), draws)]
+    s, n = len(X), len(post._y)
+    lppd, p_waic = np.empty(n), np.empty(n)
+    for rows, m in post.blocks(post.models(X)):
+        ll = post.block_log_likelihood(m, X, rows)  # (S, rows)
+        lppd[rows] = logsumexp(ll, axis=0) - math.log(s)
+        p_waic[rows] = np.var(ll, axis=0, ddof=1)
     pointwise = -2.0 * (lppd - p_waic)
     k = post.ndim
     criteria = {
@@ -981,6 +1139,49 @@ def _criteria(post: Posterior, x_flat, max_ll, draws) -> tuple[dict, np.ndarray]
         "waic_draws": int(s),
     }
     return criteria, pointwise
+
+
+def _goodness_of_fit(post: Posterior, x_map, x_flat, draws, rng) -> dict:
+    """Chi-square at the optimum and its posterior predictive p-value.
+
+    For each of ``draws`` posterior draws θ_s, a replicated table y_rep is
+    drawn from the noise model and p = Pr(T(y_rep, θ) >= T(y, θ) | y) is
+    estimated with the discrepancy T = Σ_j ((y_j − m_j(θ)) / sd_j(θ))²
+    (Gelman, Meng & Stern 1996, the realized-discrepancy p-value). Under
+    the true model p is not small (the check is conservative); a model
+    that cannot follow the data gives p near 0.
+    """
+    n, k = len(post._y), post.ndim
+    X_map = np.atleast_2d(x_map)
+    chi2 = 0.0
+    for rows, m in post.blocks(post.models(X_map)):
+        chi2 += float(post.chi_square(post._y[rows], m, X_map, rows)[0])
+    X = x_flat[_spread(len(x_flat), draws)]
+    t_obs, t_rep = np.zeros(len(X)), np.zeros(len(X))
+    for rows, m in post.blocks(post.models(X)):
+        t_obs += post.chi_square(post._y[rows], m, X, rows)
+        t_rep += post.chi_square(post.replicate(m, X, rows, rng), m, X, rows)
+    p = float(np.mean(t_rep >= t_obs))
+    dof = n - k
+    per_dof = chi2 / dof if dof > 0 else float("nan")
+    misspecified = p < MISFIT_P
+    warning = None
+    if misspecified:
+        warning = (f"{post.fit_model.model_name}: the model does not explain the data: posterior predictive "
+                   f"p = {p:.3g} < {MISFIT_P:g} (chi-square discrepancy, {len(X)} draws; chi2/dof = {per_dof:.3g} "
+                   f"at the optimum over {dof} dof, noise model: {_NOISE_MODELS[post.likelihood]}); "
+                   "its intervals hold only if the model were right")
+    note = None
+    if post.likelihood == "gaussian-relative":
+        note = ("the noise level sigma_rel is fitted, so a misfit of the same relative size on every row is "
+                "absorbed into it and not detected; compare the fitted sigma_rel with the instrument's, or give "
+                "the table a sigma column")
+    return {
+        "statistic": "chi-square", "at": "map", "noise_model": _NOISE_MODELS[post.likelihood],
+        "chi2": chi2, "dof": dof, "chi2_per_dof": per_dof,
+        "ppc_p_value": p, "ppc_draws": len(X), "threshold": MISFIT_P,
+        "misspecified": bool(misspecified), "warning": warning, "note": note,
+    }
 
 
 def _summaries(names, samples) -> dict:
