@@ -315,8 +315,10 @@ class FitModel:
 
     def held_notes(self) -> list[str]:
         """One line per held parameter, naming its value and how to choose another."""
-        return [f"{self.model_name}: {n} is neither fitted nor fixed: held at its default {v!r} "
-                f"(fix it, e.g. {n}={v}, or fit it)" for n, v in self.held.items()]
+        specs = self.cls.param_specs()
+        how = {n: f"fix it to {specs[n].interval()}" if specs[n].choices else "fix it or fit it" for n in self.held}
+        return [f"{self.model_name}: {n} is neither fitted nor fixed: held at its default {v!r} ({how[n]})"
+                for n, v in self.held.items()]
 
     def to_dict(self) -> dict:
         return {
@@ -766,10 +768,11 @@ class FitResult:
         if not phis:
             axes[0].text(0.5, 0.5, "no rows in the plane of incidence", ha="center", transform=axes[0].transAxes)
         for ax, phi in zip(axes, phis):
-            for t in thetas_i:
-                rows = np.flatnonzero(in_plane & (np.round(phi_i, 6) == phi) & (np.round(theta_i, 6) == t))
-                if not len(rows):
-                    continue
+            plane = in_plane & (np.round(phi_i, 6) == phi)
+            # Only the θi of this plane's rows: a table of scattered directions
+            # has as many distinct θi as rows.
+            for t in sorted(set(np.round(theta_i[plane], 6))):
+                rows = np.flatnonzero(plane & (np.round(theta_i, 6) == t))
                 rows = rows[np.argsort(signed[rows], kind="stable")]
                 x, c = signed[rows], colour[t]
                 ax.fill_between(x, pred["pred_lo95"][rows], pred["pred_hi95"][rows], color=c, alpha=0.15, lw=0)
@@ -784,8 +787,12 @@ class FitResult:
         res_axes = bottom.subplots(1, 2, sharey=True)
         for ax, theta, label in ((res_axes[0], theta_o, "θo"), (res_axes[1], theta_i, "θi")):
             ax.scatter(theta, pred["residual"], s=6, c=[colour[t] for t in np.round(theta_i, 6)], alpha=0.6)
-            bins = sorted(set(np.round(theta, 6)))
-            rms = [np.sqrt(np.mean(pred["residual"][np.round(theta, 6) == b] ** 2)) for b in bins]
+            # One pass over the rows, grouped by angle in their table order: a
+            # mask per distinct angle would cost rows × angles.
+            bins, which = np.unique(np.round(theta, 6), return_inverse=True)
+            order = np.argsort(which, kind="stable")
+            groups = np.split(pred["residual"][order], np.flatnonzero(np.diff(which[order])) + 1)
+            rms = [np.sqrt(np.mean(g**2)) for g in groups]
             ax.plot(bins, rms, "k-", lw=1.5, label="binned RMS")
             for level in (-2.0, 2.0):
                 ax.axhline(level, color="grey", ls="--", lw=0.8)
