@@ -1178,11 +1178,14 @@ def _goodness_of_fit(post: Posterior, x_map, x_flat, draws, rng) -> dict:
                    f"p = {p:.3g} < {MISFIT_P:g} (chi-square discrepancy, {len(X)} draws; chi2/dof = {per_dof:.3g} "
                    f"at the optimum over {dof} dof, noise model: {_NOISE_MODELS[post.likelihood]}); "
                    "its intervals hold only if the model were right")
-    note = None
+    notes = []
+    if dof <= 0:
+        notes.append(f"{n} rows for {k} sampled parameters: no degrees of freedom are left, chi2/dof is undefined")
     if post.likelihood == "gaussian-relative":
-        note = ("the noise level sigma_rel is fitted, so a misfit of the same relative size on every row is "
-                "absorbed into it and not detected; compare the fitted sigma_rel with the instrument's, or give "
-                "the table a sigma column")
+        notes.append("the noise level sigma_rel is fitted, so a misfit of the same relative size on every row is "
+                     "absorbed into it and not detected; compare the fitted sigma_rel with the instrument's, or "
+                     "give the table a sigma column")
+    note = "; ".join(notes) or None
     return {
         "statistic": "chi-square", "at": "map", "noise_model": _NOISE_MODELS[post.likelihood],
         "chi2": chi2, "dof": dof, "chi2_per_dof": per_dof,

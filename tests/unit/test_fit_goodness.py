@@ -19,6 +19,7 @@ from radiometry import gonio
 from radiometry.brdfs import make_brdf
 from radiometry.cli import main
 from radiometry.fit import MISFIT_P, ConvergenceWarning, FitModel, MisspecificationWarning, fit
+from radiometry.measurements import MeasurementTable
 
 GRID = gonio.grid(theta_i=[20, 45, 70], phi_i=[0, 90], theta_o=np.linspace(0, 80, 9), phi_o=[0, 90, 180, 270])
 GGX = make_brdf("ggx", alpha_x=0.1, alpha_y=0.3, F0=0.9)
@@ -176,3 +177,12 @@ def test_cli_fit_reports_held_parameters_and_misspecification(tmp_path, capsys):
     assert summary["held"] == {"kd": 0.5, "normalization": "exact"}
     assert summary["goodness_of_fit"]["misspecified"] is True
     assert warning[0] == "radiometry fit: warning: " + summary["goodness_of_fit"]["warning"]
+
+
+def test_a_table_with_no_degrees_of_freedom_says_so():
+    table = MeasurementTable.from_vectors([[0.0, 0.0, 1.0]], [[0.0, 0.6, 0.8]], f_r=[0.15], sigma=[0.05])
+    r = _quiet_fit(table, FitModel("lambert"), walkers=4, steps=100, seed=0, waic_draws=10, ppc_draws=100)
+    g = r.goodness_of_fit
+    assert g["dof"] == 0 and math.isnan(g["chi2_per_dof"])
+    assert "no degrees of freedom" in g["note"]
+    assert r.to_dict()["goodness_of_fit"]["chi2_per_dof"] is None
