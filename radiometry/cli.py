@@ -251,7 +251,7 @@ def _add_scene_verbs(sub) -> None:
     p.add_argument("--wo", help="direction toward the viewer X,Y,Z (default: toward the camera)")
     p.add_argument("--toward-camera", action="store_true", help="view from the scene camera")
     p.add_argument("--material", help="material name (default: the first)")
-    p.add_argument("--samples", type=int, default=65536, help="hemisphere samples (default 65536)")
+    p.add_argument("--samples", type=int, help="hemisphere samples (default 65536; an exact estimate takes 1)")
     estimation(p)
     p.set_defaults(func=_cmd_probe)
 

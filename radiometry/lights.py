@@ -229,6 +229,21 @@ class DeltaLight(Light):
             (..., 3) for an RGB light.
         """
 
+    @abc.abstractmethod
+    def peak_irradiance(self, distance: float) -> float:
+        """The largest channel of the irradiance on a surface facing the light at ``distance``.
+
+        Parameters
+        ----------
+        distance : float
+            World units, > 0 (ignored by a directional light).
+
+        Returns
+        -------
+        float
+            W/m²; ``inf`` where the attenuation is unbounded.
+        """
+
 
 @dataclass(frozen=True, eq=False)
 class PointLight(DeltaLight):
@@ -286,6 +301,11 @@ class PointLight(DeltaLight):
         on_light = d <= _ON_LIGHT
         factor = np.where(on_light, 0.0, self.attenuation(np.where(on_light, 1.0, d)))
         return Incident(wi, d, _scale(factor, self.intensity))
+
+    def peak_irradiance(self, distance: float) -> float:
+        """``max(I) f_att(distance)``, W/m² (0 for a black light, whatever the attenuation)."""
+        peak = float(np.max(self.intensity))
+        return 0.0 if peak == 0.0 else peak * float(self.attenuation(distance))
 
 
 @kernel
@@ -354,6 +374,10 @@ class DirectionalLight(DeltaLight):
         lead = p.shape[:-1]
         wi = np.broadcast_to(self.direction, p.shape).copy()
         return Incident(wi, np.full(lead, np.inf), _scale(np.ones(lead), self.irradiance))
+
+    def peak_irradiance(self, distance: float) -> float:
+        """``max(E)``, W/m², at any distance."""
+        return float(np.max(self.irradiance))
 
 
 @dataclass(frozen=True, eq=False)
@@ -718,6 +742,11 @@ class HemisphericalLight(Light):
 
     @property
     @abc.abstractmethod
+    def peak_radiance(self) -> float:
+        """The largest radiance of any channel in any direction, W/(m² sr)."""
+
+    @property
+    @abc.abstractmethod
     def power(self) -> float:
         """∫ Y(L(ω)) dω over the sphere (luminance-weighted radiance times sr, W/m²).
 
@@ -818,6 +847,11 @@ class _TwoSided(HemisphericalLight):
     """
 
     _halves: _Halves
+
+    @property
+    def peak_radiance(self) -> float:
+        """The larger of the two halves' radiances, largest channel."""
+        return float(self._halves.radiance.max())
 
     @property
     def power(self) -> float:
@@ -1057,6 +1091,11 @@ class EnvMapLight(HemisphericalLight):
                 f"up={self.up.tolist()}, rotation={self.rotation:g})")
 
     # -- properties the estimators plan with ----------------------------------
+    @property
+    def peak_radiance(self) -> float:
+        """The brightest texel's largest channel."""
+        return float(self.image.max())
+
     @property
     def power(self) -> float:
         """Σ Y(texel) ΔΩ(texel) over the map."""

@@ -16,15 +16,15 @@ estimator, so both numbers come from one machinery.
 
 from __future__ import annotations
 
-import warnings
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from .brdfs import Lambert
 from .estimators import EXACT_STRATEGIES, HEMI_DIMS, make_surface, shade
-from .render import plans_for
+from .render import estimator_notes, plans_for, show_notes
 from .samplers import KINDS, points
+from .shading import tangent_hint
 from .validation import as_directions, as_vectors
 
 __all__ = ["Progressive", "probe", "probe_progress"]
@@ -76,20 +76,29 @@ class Progressive:
 
 @dataclass(frozen=True)
 class ProbeStep:
-    """One step of :func:`probe_progress`: running estimates after ``samples`` samples."""
+    """One step of :func:`probe_progress`: running estimates after ``samples`` samples.
+
+    ``notes`` says what the probe defaulted or left unused (also issued as
+    :class:`~radiometry.scene.SceneWarning` before the first step).
+    """
 
     radiance: np.ndarray
     radiance_stderr: np.ndarray
     irradiance: np.ndarray
     irradiance_stderr: np.ndarray
     samples: int
+    notes: tuple = field(default=())
 
 
 def _white(materials):
     return tuple(replace(m, brdf=Lambert(kd=1.0), ka=1.0) for m in materials)
 
 
-def probe_progress(scene, at, normal, *, wo=None, material=None, samples=65536, estimator=None,
+#: Hemisphere samples of a probe that states none.
+DEFAULT_SAMPLES = 65536
+
+
+def probe_progress(scene, at, normal, *, wo=None, material=None, samples=None, estimator=None,
                    sampler=None, seed=None, chunk=4096, tangent=None):
     """Yield :class:`ProbeStep` after every chunk of hemisphere samples.
 
@@ -105,21 +114,32 @@ def probe_progress(scene, at, normal, *, wo=None, material=None, samples=65536, 
         along the normal.
     material : str, optional
         Material name; default the scene's first material.
-    samples : int
-        Hemisphere samples in total.
+    samples : int, optional
+        Hemisphere samples in total; default :data:`DEFAULT_SAMPLES`. An
+        exact estimate takes one (with a note if more were asked for).
+    estimator, sampler, seed
+        Override the scene's ``[render]`` settings.
+    chunk : int
+        Samples per step.
+    tangent : (3,) float, optional
+        World-space tangent hint; default the material's, else (anisotropic
+        materials only) :data:`radiometry.shading.DEFAULT_TANGENT`, with a note.
     """
     p = as_vectors("at", at).reshape(1, 3)
     n = as_directions("normal", normal).reshape(1, 3)
     if wo is None:
         wo = (np.asarray(scene.camera.position) - p[0]) if scene.camera is not None else n[0]
     wo = as_directions("wo", wo).reshape(1, 3)
+    notes = []
     if float(wo[0] @ n[0]) < 0.0:
         # Surfaces are two-sided: a viewer behind the stated normal sees the other face.
-        warnings.warn("probe: wo is behind the stated normal; shading the surface's back face "
-                      "(its normal turned toward wo)", stacklevel=2)
+        notes.append("probe: wo is behind the stated normal; shading the surface's back face "
+                     "(its normal turned toward wo)")
     if not scene.materials:
         raise ValueError("the scene defines no [materials]: probe needs one to shade with")
     m = 0 if material is None else scene.material_index(material)
+    asked = samples
+    samples = DEFAULT_SAMPLES if samples is None else samples
     if not isinstance(samples, (int, np.integer)) or samples < 1:
         raise ValueError(f"samples must be a positive integer, got {samples!r}")
     settings = scene.render
@@ -128,16 +148,23 @@ def probe_progress(scene, at, normal, *, wo=None, material=None, samples=65536, 
     if sampler not in KINDS:
         raise ValueError(f"sampler must be one of {', '.join(KINDS)}, got {sampler!r}")
     seed = settings.seed if seed is None else seed
+    if tangent is None:
+        tangent, tangent_notes = tangent_hint(scene.materials[m], "the probe point")
+        notes += tangent_notes
     tangent = np.zeros((1, 3)) if tangent is None else as_vectors("tangent", tangent).reshape(1, 3)
-    if not np.any(tangent) and scene.materials[m].tangent is not None:
-        tangent = np.asarray(scene.materials[m].tangent, dtype=np.float64).reshape(1, 3)
 
     white = _white(scene.materials)
-    plan_r = plans_for(scene, estimator, on_surface=False)[m]
+    plans = plans_for(scene, estimator, on_surface=False)
+    plan_r = plans[m]
     plan_e = plans_for(scene, estimator, white, on_surface=False)[m]
+    notes += estimator_notes(scene, estimator, plans, {m})
     exact = plan_r.strategy in EXACT_STRATEGIES and plan_e.strategy in EXACT_STRATEGIES
     if exact:
+        if asked is not None and asked > 1:
+            notes.append(f"samples: 1, not {samples}: the estimate is exact ({plan_r.reason}), "
+                         "one sample is the answer")
         samples = chunk = 1
+    show_notes(notes)
     replicates = sampler != "independent"
     if replicates:
         # Randomized QMC needs several independent replicates for a standard
@@ -157,7 +184,7 @@ def probe_progress(scene, at, normal, *, wo=None, material=None, samples=65536, 
         rad.add(shade(scene, surf, u, plans={m: plan_r}, caster=caster, on_surface=False))
         irr.add(np.pi * shade(scene, surf, u, plans={m: plan_e}, materials=white, caster=caster, on_surface=False))
         done += k
-        yield ProbeStep(rad.mean, rad.stderr, irr.mean, irr.stderr, done)
+        yield ProbeStep(rad.mean, rad.stderr, irr.mean, irr.stderr, done, tuple(notes))
 
 
 def probe(scene, at, normal, **kwargs) -> dict:
@@ -166,8 +193,9 @@ def probe(scene, at, normal, **kwargs) -> dict:
     Returns
     -------
     dict with ``radiance``, ``radiance_stderr``, ``irradiance``,
-    ``irradiance_stderr`` (RGB lists), ``samples``, ``estimator`` (the plan
-    used and why).
+    ``irradiance_stderr`` (RGB lists), ``samples``, ``material`` (the one
+    shaded), ``estimator`` (the plan used and why) and ``notes`` (what was
+    defaulted or left unused).
     """
     step = None
     for step in probe_progress(scene, at, normal, **kwargs):
@@ -181,5 +209,7 @@ def probe(scene, at, normal, **kwargs) -> dict:
         "irradiance": step.irradiance.tolist(),
         "irradiance_stderr": step.irradiance_stderr.tolist(),
         "samples": step.samples,
+        "material": scene.materials[m].name,
         "estimator": {"strategy": pl.strategy, "reason": pl.reason},
+        "notes": list(step.notes),
     }

@@ -22,18 +22,27 @@ from __future__ import annotations
 import os
 import sys
 import time
+import warnings
+import weakref
 from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from .estimators import ESTIMATORS, EXACT_STRATEGIES, HEMI_DIMS, HemisphereSum, Plan, plan, shade
+from .estimators import ESTIMATORS, EXACT_STRATEGIES, HEMI_DIMS, HemisphereSum, Plan, needs_shadow_rays, plan, shade
 from .jit import kernel
+from .lights import _ON_LIGHT, AmbientLight, DeltaLight, HemisphericalLight
 from .samplers import KINDS, point_sets
-from .shading import SHADING_MODES, Geometry
+from .scene import SceneWarning
+from .shading import SHADING_MODES, Geometry, exact_fallbacks, light_label, lost_shadows
 from .validation import positive_int
 
-__all__ = ["RenderResult", "render", "plans_for", "run_tiles"]
+__all__ = ["FLOAT32_MAX", "RenderResult", "render", "plans_for", "run_tiles", "check_representable",
+           "estimator_notes", "show_notes"]
+
+#: Images are stored as float32 (``.npy``, ``.pfm``, ``.exr``): the largest
+#: radiance a render may produce.
+FLOAT32_MAX = float(np.finfo(np.float32).max)
 
 # Camera samples traced at once per thread: bounds the temporaries (about 2 KB each) to
 # ~64 MB per thread, and makes tiles small enough to share out among threads.
@@ -61,6 +70,9 @@ class RenderResult:
     shading, estimator, sampler : str
     samples : int
         Camera samples traced (H * W * spp).
+    notes : list of str
+        What the render defaulted, left unused or cannot show (also issued
+        as :class:`~radiometry.scene.SceneWarning`).
     """
 
     image: np.ndarray
@@ -72,9 +84,10 @@ class RenderResult:
     sampler: str
     samples: int = 0
     stats: dict = field(default_factory=dict)
+    notes: list = field(default_factory=list)
 
     def summary(self) -> dict:
-        """JSON-ready description: sample count, time, mean radiance, plans."""
+        """JSON-ready description: sample count, time, mean radiance, plans, notes."""
         return {
             "samples": self.samples,
             "spp": self.spp,
@@ -84,6 +97,7 @@ class RenderResult:
             "estimator": self.estimator,
             "sampler": self.sampler,
             "plans": self.plans,
+            "notes": list(self.notes),
         }
 
 
@@ -92,6 +106,102 @@ def plans_for(scene, estimator: str, materials=None, *, on_surface: bool = True)
     hemi = HemisphereSum(scene.hemispherical_lights)
     materials = scene.materials if materials is None else materials
     return {k: plan(scene, m.brdf, estimator, hemi, on_surface=on_surface) for k, m in enumerate(materials)}
+
+
+def show_notes(notes, stacklevel: int = 3) -> None:
+    """Issue each note as a :class:`~radiometry.scene.SceneWarning` (stderr, unless filtered)."""
+    for note in notes:
+        warnings.warn(note, SceneWarning, stacklevel=stacklevel)
+
+
+def estimator_notes(scene, estimator: str, plans: dict, materials) -> list[str]:
+    """Notes for an estimator asked for by name that some of ``materials`` (indices) do not use, and why."""
+    if estimator == "auto":
+        return []
+    why = {}
+    for k in sorted(materials):
+        if plans[k].strategy != estimator:
+            why.setdefault(plans[k].reason, []).append(repr(scene.materials[k].name))
+    return [f"estimator {estimator!r} is not used for material(s) {', '.join(names)}: {reason}"
+            for reason, names in why.items()]
+
+
+def _nearest_distance(light, scene) -> tuple[float, str]:
+    """Distance from a point light to the closest triangle that could carry it past float32, and its object.
+
+    An object whose bounding box is far enough for ``peak_irradiance`` to
+    fit is skipped (the attenuation falls with distance): the exact
+    point-triangle distances are needed only near the light.
+    Degenerate triangles, which no ray hits, are left out.
+
+    Returns
+    -------
+    (float, str)
+        ``(inf, "")`` when no object needs a closer look.
+    """
+    from trimesh.triangles import closest_point
+
+    point = np.asarray(light.position, dtype=np.float64)
+    best, name = np.inf, ""
+    for obj in scene.objects:
+        lo, hi = obj.vertices.min(axis=0), obj.vertices.max(axis=0)
+        if light.peak_irradiance(float(np.linalg.norm(np.maximum(np.maximum(lo - point, point - hi), 0.0)))) \
+                <= FLOAT32_MAX:
+            continue
+        ok = np.any(obj.face_normals != 0.0, axis=1)
+        if ok.any():
+            tri = obj.vertices[obj.faces[ok]]
+            d = float(np.min(np.linalg.norm(closest_point(tri, np.broadcast_to(point, (len(tri), 3))) - point, axis=1)))
+            if d < best:
+                best, name = d, obj.name
+    return best, name
+
+
+def check_representable(scene) -> None:
+    """Refuse, before any ray is traced, a scene whose lights deliver more than float32 can hold.
+
+    A light's own quantity is checked, the BRDFs left out: a hemispherical
+    light's peak radiance (the camera sees it where it misses the
+    surfaces), an ambient light's intensity times the largest ``ka``, a
+    directional light's irradiance, and a point light's irradiance
+    ``I f_att(d)`` at the surface point closest to it (a light on a surface,
+    within the 1.5e-154 where the light gives 0, has no finite bound and is
+    left to the check of each rendered tile).
+
+    Raises
+    ------
+    ValueError
+        Naming the light, its quantity and where it reaches it, when that
+        exceeds :data:`FLOAT32_MAX`.
+    """
+    if scene in _REPRESENTABLE:
+        return
+    ka = max((float(np.max(m.ka)) for m in scene.materials), default=0.0)
+    for light in scene.lights:
+        where = ""
+        if isinstance(light, HemisphericalLight):
+            what, value, unit = "peak radiance", light.peak_radiance, "W/(m² sr)"
+        elif isinstance(light, AmbientLight):
+            what, value, unit = "intensity times the largest ka", float(np.max(light.intensity)) * ka, "W/(m² sr)"
+        elif isinstance(light, DeltaLight):
+            distance = np.inf
+            if getattr(light, "position", None) is not None:
+                distance, name = _nearest_distance(light, scene)
+                if not name or distance <= _ON_LIGHT:  # every surface far enough, or one on the light
+                    continue
+                where = f" at the nearest surface point (object {name!r}, {distance:.3g} from the light)"
+            what, value, unit = "irradiance", light.peak_irradiance(distance), "W/m²"
+        else:
+            continue
+        if not value <= FLOAT32_MAX:
+            raise ValueError(
+                f"{light_label(scene, light)}: its {what} reaches {value:.3g} {unit}{where}, beyond {FLOAT32_MAX:.3g}, "
+                "the largest float32 that images are stored in; scale the light down")
+    _REPRESENTABLE.add(scene)
+
+
+# Scenes already checked (frozen: a changed scene is a new object), so repeated renders pay once.
+_REPRESENTABLE: "weakref.WeakSet" = weakref.WeakSet()
 
 
 def _check_choice(name, value, allowed):
@@ -162,10 +272,21 @@ def render(
     width, height = cam.width, cam.height
     t0 = time.perf_counter()
 
+    check_representable(scene)
+
     caster = scene.caster()
     geom = Geometry.from_scene(scene) if scene.objects else None
     hemi = HemisphereSum(scene.hemispherical_lights)
     plans = plans_for(scene, estimator)
+    notes = [] if scene.lights else ["the scene has no lights: the image is black"]
+    if geom is not None:
+        notes += geom.notes
+        if shading == "exact":
+            notes += exact_fallbacks(scene)
+        elif shading in ("flat", "gouraud") and scene.discrete_lights and needs_shadow_rays(scene):
+            notes += lost_shadows(scene, geom, shading, caster)
+    notes += estimator_notes(scene, estimator, plans, {o.material for o in scene.objects})
+    show_notes(notes)
     # Pixel jitter, and a hemisphere sample only where some material draws one: a scene lit by
     # delta lights alone (or shaded in closed form) has nothing else random to draw.
     dims = 2 + (HEMI_DIMS if any(p.strategy not in _UNSAMPLED for p in plans.values()) else 0)
@@ -207,6 +328,13 @@ def render(
                               vertex_colour, face_colour)
             _add_by_pixel(total, radiance, s0, spp)
         flat[p0:p1] = total / spp
+        # A BRDF can carry a light that passed check_representable past float32: stop at the first such tile.
+        bad = ~np.all(flat[p0:p1] <= FLOAT32_MAX, axis=1)  # NaN counts as bad too
+        if bad.any():
+            py, px = divmod(p0 + int(np.argmax(bad)), width)
+            raise ValueError(f"pixel (x={px}, y={py}) has radiance {flat[py * width + px].tolist()}, beyond "
+                             f"{FLOAT32_MAX:.3g}, the largest float32 that images are stored in; "
+                             "scale the lights down")
         return n_pix
 
     with _progress(last - first, "render", progress) as bar:
@@ -216,6 +344,7 @@ def render(
         image=image, spp=spp, seconds=time.perf_counter() - t0,
         plans={names[k]: {"strategy": p.strategy, "reason": p.reason} for k, p in plans.items()},
         shading=shading, estimator=estimator, sampler=sampler, samples=(row_hi - row_lo) * width * spp,
+        notes=notes,
     )
 
 

@@ -129,7 +129,8 @@ class SceneError(ValueError):
 
 
 class SceneWarning(UserWarning):
-    """A scene was built, but something in it was repaired."""
+    """A scene was built, but something in it was repaired; or rendered or probed, but something in it
+    was defaulted, left unused or cannot be shown (:func:`radiometry.render.render` lists these notes)."""
 
 
 # --------------------------------------------------------------------------
@@ -523,7 +524,8 @@ class Material:
     tangent : (3,) float or None
         World-space tangent hint for anisotropic models, stored unit length;
         used where an object has no tangents of its own, after projection
-        onto the tangent plane.
+        onto the tangent plane. An anisotropic material without one gets
+        :data:`radiometry.shading.DEFAULT_TANGENT` there, with a note.
     """
 
     name: str
@@ -692,7 +694,7 @@ class SceneObject:
         Unit tangents orthogonal to ``vertex_normals`` (zero where undefined,
         e.g. at the poles of a sphere, where the shading frame falls back),
         or None when the mesh has no parameterization: then the renderer
-        uses the material's tangent hint or an arbitrary frame.
+        uses the material's tangent hint (see :class:`Material`).
     analytic : dict or None
         The exact surface of built-in spheres and bowls with uniform scale:
         ``{"kind": kind, "center": (3,) float, "radius": float}``. For kind

@@ -24,13 +24,96 @@ from functools import cached_property
 
 import numpy as np
 
+from .brdfs import Flags
 from .estimators import Surface, make_surface
 from .frames import _dot3, normalize
 from .jit import kernel
 
-__all__ = ["SHADING_MODES", "Geometry"]
+__all__ = ["SHADING_MODES", "DEFAULT_TANGENT", "Geometry", "tangent_hint", "exact_fallbacks", "lost_shadows",
+           "light_label"]
 
 SHADING_MODES = ("flat", "gouraud", "phong", "exact")
+
+#: The tangent hint of an anisotropic material where neither the object (UVs,
+#: built-in parameterization) nor the material (``tangent``) gives one: world
+#: +x, projected onto each point's tangent plane (the convention the
+#: hemispherical lights use for their azimuth). Using it is a visible note.
+DEFAULT_TANGENT = (1.0, 0.0, 0.0)
+# A hint within this sine of the normal has no tangent-plane direction to
+# working precision (the bound of frames._frame3, sqrt(1e-12)).
+_PARALLEL_SIN = 1e-6
+
+
+def tangent_hint(material, where: str) -> tuple[np.ndarray | None, list[str]]:
+    """The world-space tangent hint a point without tangents of its own gets, and the notes it calls for.
+
+    The material's ``tangent`` when it has one (with a note if the BRDF is
+    isotropic, which does not depend on it); else, for an anisotropic BRDF,
+    :data:`DEFAULT_TANGENT` with a note naming the material and ``where``;
+    else None (an isotropic BRDF does not depend on the frame).
+
+    Parameters
+    ----------
+    material : Material
+    where : str
+        How notes name the points, e.g. ``"object 'ball'"``.
+
+    Returns
+    -------
+    hint : (3,) float or None
+    notes : list of str
+    """
+    anisotropic = bool(material.brdf.flags & Flags.ANISOTROPIC)
+    if material.tangent is not None:
+        return np.asarray(material.tangent, dtype=np.float64), [] if anisotropic else [
+            f"material {material.name!r} is isotropic: its tangent hint has no effect"]
+    if not anisotropic:
+        return None, []
+    return np.asarray(DEFAULT_TANGENT), [
+        f"material {material.name!r} is anisotropic but neither it nor {where} gives a tangent: using the "
+        f"default tangent {list(DEFAULT_TANGENT)} (world +x projected onto the tangent plane); set "
+        f"materials.{material.name}.tangent to choose the direction"
+    ]
+
+
+def _object_tangents(obj, material) -> tuple[np.ndarray, list[str]]:
+    """Per-vertex tangent table (V, 3) of one object (zero: arbitrary frame) and its notes."""
+    if obj.tangents is not None:
+        unused = [] if material.tangent is None else [
+            f"material {material.name!r}: its tangent hint is not used on object {obj.name!r}, "
+            "which has tangents of its own (from its UVs or its built-in parameterization)"]
+        return obj.tangents, unused
+    hint, notes = tangent_hint(material, f"object {obj.name!r} (no UVs)")
+    if hint is None:
+        return np.zeros_like(obj.vertices), notes
+    if material.brdf.flags & Flags.ANISOTROPIC:
+        # Where the hint is along the face normal it names no direction in the face: the frame is arbitrary.
+        cos = np.abs(obj.face_normals @ (hint / np.linalg.norm(hint)))
+        parallel = int(np.count_nonzero(cos >= np.sqrt(1.0 - _PARALLEL_SIN ** 2)))
+        if parallel:
+            notes.append(f"material {material.name!r}: its tangent {np.round(hint, 6).tolist()} is along the normal "
+                         f"of {parallel} of the {len(obj.faces)} faces of object {obj.name!r}; the frame there is "
+                         "arbitrary")
+    # Unprojected: the shading frame projects the hint onto each point's own tangent plane, as probe does.
+    return np.ascontiguousarray(np.broadcast_to(hint, obj.vertices.shape)), notes
+
+
+def exact_fallbacks(scene) -> list[str]:
+    """The notes of ``shading = "exact"``: objects without an analytic surface, shaded with Phong normals.
+
+    Flat objects (every vertex normal equal to the normals of its faces) are
+    left out: interpolation is exact on them.
+    """
+    out = []
+    for obj in scene.objects:
+        if obj.analytic is not None and obj.analytic.get("kind") in ("sphere", "sphere-inward"):
+            continue
+        ok = np.any(obj.face_normals != 0.0, axis=1)
+        corner_cos = np.einsum("fkc,fc->fk", obj.vertex_normals[obj.faces[ok]], obj.face_normals[ok])
+        if not np.all(np.abs(corner_cos) >= 1.0 - 1e-12):
+            out.append(f"shading 'exact': object {obj.name!r} has no analytic surface (only built-in spheres and "
+                       "bowls of uniform scale do); it is shaded with Phong-interpolated normals")
+    return out
 
 
 @dataclass(frozen=True, eq=False)
@@ -52,6 +135,12 @@ class Geometry:
         Object of each face.
     material : (n_objects,) int
         Material index of each object.
+    spheres : tuple
+        Per object, ``(centre (3,), sign)`` of its analytic sphere (sign -1:
+        normals toward the centre), or None.
+    notes : tuple of str
+        What the tables default or leave unused (tangent sources), for the
+        caller to show.
     """
 
     vertices: np.ndarray
@@ -63,15 +152,27 @@ class Geometry:
     face_object: np.ndarray
     material: np.ndarray
     spheres: tuple
+    notes: tuple = ()
 
     @classmethod
     def from_scene(cls, scene) -> "Geometry":
+        """The tables of ``scene.objects``.
+
+        An object without tangents of its own gets its material's tangent
+        hint at every vertex (unprojected: the shading frame projects it
+        onto each point's tangent plane, as :func:`radiometry.probe.probe`
+        does), :data:`DEFAULT_TANGENT` for an anisotropic material without
+        one, zero (an arbitrary frame) for an isotropic one.
+        """
         verts, norms, tans, faces, fnorms, offsets, fobj, spheres = [], [], [], [], [], [], [], []
+        notes = {}  # ordered, without repeats
         nv = nf = 0
         for k, obj in enumerate(scene.objects):
             verts.append(obj.vertices)
             norms.append(obj.vertex_normals)
-            tans.append(obj.tangents if obj.tangents is not None else np.zeros_like(obj.vertices))
+            table, obj_notes = _object_tangents(obj, scene.materials[obj.material])
+            tans.append(table)
+            notes.update(dict.fromkeys(obj_notes))
             faces.append(obj.faces + nv)
             fnorms.append(obj.face_normals)
             offsets.append(nf)
@@ -88,6 +189,7 @@ class Geometry:
             faces=np.concatenate(faces).astype(np.int64), face_normals=np.concatenate(fnorms),
             face_offset=np.asarray(offsets, dtype=np.int64), face_object=np.concatenate(fobj).astype(np.int64),
             material=np.asarray([o.material for o in scene.objects], dtype=np.int64), spheres=tuple(spheres),
+            notes=tuple(notes),
         )
 
     def global_faces(self, hits) -> np.ndarray:
@@ -186,6 +288,97 @@ class Geometry:
         out = np.zeros(len(self.vertices), dtype=np.int64)
         out[self.faces.ravel()] = np.repeat(self.face_object, 3)
         return out
+
+
+# Test points per triangle of the lost-shadow check: a barycentric lattice of
+# n + 1 points per edge ((n + 1)(n + 2) / 2 in all; n a multiple of 3 so that
+# the centroid is one), the finest whose total stays within the budget.
+_LATTICE_LEVELS = (12, 9, 6, 3)
+_LATTICE_BUDGET = 1 << 20
+
+
+def light_label(scene, light) -> str:
+    """How messages name a light: ``lights[i] (type)`` in file order."""
+    i = next(k for k, other in enumerate(scene.lights) if other is light)
+    kind = type(light).__name__.removesuffix("Light").lower()
+    return f"lights[{i}] ({kind})"
+
+
+def _lattice(n: int) -> np.ndarray:
+    """Barycentric weights (K, 3) of the points ``(i, j, n - i - j) / n`` of a triangle."""
+    return np.array([(i, j, n - i - j) for i in range(n + 1) for j in range(n + 1 - i)], dtype=np.float64) / n
+
+
+def lost_shadows(scene, geom: Geometry, mode: str, caster) -> list[str]:
+    """Where flat or Gouraud shading shows a triangle uniformly lit, or uniformly shadowed, and it is not.
+
+    Vertex shading tests each delta light's visibility only at its shading
+    points: Gouraud at the three vertices (the interpolated colour then
+    carries no shadow edge when all three agree), flat at the centroid (one
+    colour per triangle). The check traces shadow rays from a barycentric
+    lattice of test points on every triangle (91 per triangle, fewer on
+    meshes above about 11 000 triangles, down to 10) and counts, per light
+    and object, the triangles the image shows uniform where some test point
+    disagrees: a shadow (or light) smaller than the triangle that the image
+    drops. Its area is the fraction of such test points, times the
+    triangle's area. A shadow that falls between test points is missed.
+
+    Parameters
+    ----------
+    scene : Scene
+    geom : Geometry
+        Its tables.
+    mode : {'flat', 'gouraud'}
+    caster : RayCaster
+        The scene's, for the shadow rays.
+
+    Returns
+    -------
+    list of str
+        One note per light that loses detail, naming the objects.
+    """
+    faces = np.flatnonzero(np.any(geom.face_normals != 0.0, axis=1))
+    if not len(faces):
+        return []
+    level = next((n for n in _LATTICE_LEVELS if len(faces) * (n + 1) * (n + 2) // 2 <= _LATTICE_BUDGET),
+                 _LATTICE_LEVELS[-1])
+    w = _lattice(level)
+    shown = np.flatnonzero(w.max(axis=1) == 1.0) if mode == "gouraud" else \
+        np.flatnonzero(np.all(w == w[:, :1], axis=1))
+    tri = geom.vertices[geom.faces[faces]]
+    points = np.einsum("kc,fcd->fkd", w, tri).reshape(-1, 3)
+    ng = np.repeat(geom.face_normals[faces], len(w), axis=0)
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    obj = geom.face_object[faces]
+    obj_area = np.bincount(obj, weights=area, minlength=len(scene.objects))
+    notes = []
+    for light in scene.discrete_lights:
+        inc = light.incident(points)
+        if np.all(np.isinf(inc.distance)):
+            vis = caster.visible_dirs(points, ng, inc.wi)
+        else:
+            vis = caster.visible(points, ng, np.broadcast_to(np.asarray(light.position, dtype=np.float64),
+                                                             points.shape))
+        vis = vis.reshape(len(faces), len(w))
+        ref = vis[:, shown]
+        uniform = np.all(ref == ref[:, :1], axis=1)
+        wrong = uniform[:, None] & (vis != ref[:, :1])
+        lost = wrong.any(axis=1)
+        if not lost.any():
+            continue
+        count = np.bincount(obj[lost], minlength=len(scene.objects))
+        total = np.bincount(obj, minlength=len(scene.objects))
+        lost_area = np.bincount(obj, weights=area * wrong.mean(axis=1), minlength=len(scene.objects))
+        where = ", ".join(
+            f"{count[k]} of the {total[k]} triangles of object {scene.objects[k].name!r} "
+            f"({100 * lost_area[k] / obj_area[k]:.2g} % of its area)"
+            for k in np.flatnonzero(count))
+        shown_as = "their vertices" if mode == "gouraud" else "their centroids"
+        notes.append(
+            f"{mode} shading drops shadow detail smaller than the triangles: {where} are shaded as entirely "
+            f"lit or entirely shadowed by {light_label(scene, light)}, as {shown_as} are, although part of each "
+            f"is not ({len(w)} test points per triangle); render with shading 'phong' to see the shadows")
+    return notes
 
 
 @kernel
