@@ -293,8 +293,9 @@ class Geometry:
 # Test points per triangle of the lost-shadow check: a barycentric lattice of
 # n + 1 points per edge ((n + 1)(n + 2) / 2 in all; n a multiple of 3 so that
 # the centroid is one), the finest whose total stays within the budget.
-_LATTICE_LEVELS = (12, 9, 6, 3)
+_LATTICE_LEVELS = (9, 6, 3)
 _LATTICE_BUDGET = 1 << 20
+_LATTICE_CHUNK = 1 << 17  # test points traced at once
 
 
 def light_label(scene, light) -> str:
@@ -316,12 +317,16 @@ def lost_shadows(scene, geom: Geometry, mode: str, caster) -> list[str]:
     points: Gouraud at the three vertices (the interpolated colour then
     carries no shadow edge when all three agree), flat at the centroid (one
     colour per triangle). The check traces shadow rays from a barycentric
-    lattice of test points on every triangle (91 per triangle, fewer on
-    meshes above about 11 000 triangles, down to 10) and counts, per light
+    lattice of test points on every triangle (55 per triangle, 1/9 of an
+    edge apart; 28 or 10 above about 19 000 or 37 000 triangles, so that a
+    light's test points stay within 2^20 down to the 10-point lattice;
+    traced in batches of 2^17) and counts, per light
     and object, the triangles the image shows uniform where some test point
     disagrees: a shadow (or light) smaller than the triangle that the image
     drops. Its area is the fraction of such test points, times the
     triangle's area. A shadow that falls between test points is missed.
+    Only triangles with the light and the camera on the same side are
+    tested: the others are black whatever the shadows.
 
     Parameters
     ----------
@@ -346,29 +351,39 @@ def lost_shadows(scene, geom: Geometry, mode: str, caster) -> list[str]:
     shown = np.flatnonzero(w.max(axis=1) == 1.0) if mode == "gouraud" else \
         np.flatnonzero(np.all(w == w[:, :1], axis=1))
     tri = geom.vertices[geom.faces[faces]]
-    points = np.einsum("kc,fcd->fkd", w, tri).reshape(-1, 3)
-    ng = np.repeat(geom.face_normals[faces], len(w), axis=0)
     area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
     obj = geom.face_object[faces]
     obj_area = np.bincount(obj, weights=area, minlength=len(scene.objects))
+    per_chunk = max(1, _LATTICE_CHUNK // len(w))  # faces per batch of shadow rays: bounded memory
+    fn = geom.face_normals[faces]
+    eye_side = np.einsum("fc,fc->f", fn, np.asarray(scene.camera.position, dtype=np.float64) - tri[:, 0])
     notes = []
     for light in scene.discrete_lights:
-        inc = light.incident(points)
-        if np.all(np.isinf(inc.distance)):
-            vis = caster.visible_dirs(points, ng, inc.wi)
-        else:
-            vis = caster.visible(points, ng, np.broadcast_to(np.asarray(light.position, dtype=np.float64),
-                                                             points.shape))
-        vis = vis.reshape(len(faces), len(w))
-        ref = vis[:, shown]
-        uniform = np.all(ref == ref[:, :1], axis=1)
-        wrong = uniform[:, None] & (vis != ref[:, :1])
-        lost = wrong.any(axis=1)
+        position = getattr(light, "position", None)  # None: directional
+        light_side = fn @ light.direction if position is None else \
+            np.einsum("fc,fc->f", fn, np.asarray(position, dtype=np.float64) - tri[:, 0])
+        # A face lit from the side the camera does not see is black there whatever the shadows: not tested.
+        tested = np.flatnonzero(light_side * eye_side > 0.0)
+        share = np.zeros(len(faces))  # of each face's test points that the image shows wrong
+        for c0 in range(0, len(tested), per_chunk):
+            rows = tested[c0:c0 + per_chunk]
+            points = np.einsum("kc,fcd->fkd", w, tri[rows]).reshape(-1, 3)
+            ng = np.repeat(fn[rows], len(w), axis=0)
+            if position is None:
+                vis = caster.visible_dirs(points, ng, np.broadcast_to(light.direction, points.shape))
+            else:
+                vis = caster.visible(points, ng, np.broadcast_to(np.asarray(position, dtype=np.float64),
+                                                                 points.shape))
+            vis = vis.reshape(len(rows), len(w))
+            ref = vis[:, shown]
+            uniform = np.all(ref == ref[:, :1], axis=1)
+            share[rows] = (uniform[:, None] & (vis != ref[:, :1])).mean(axis=1)
+        lost = share > 0
         if not lost.any():
             continue
         count = np.bincount(obj[lost], minlength=len(scene.objects))
         total = np.bincount(obj, minlength=len(scene.objects))
-        lost_area = np.bincount(obj, weights=area * wrong.mean(axis=1), minlength=len(scene.objects))
+        lost_area = np.bincount(obj, weights=area * share, minlength=len(scene.objects))
         where = ", ".join(
             f"{count[k]} of the {total[k]} triangles of object {scene.objects[k].name!r} "
             f"({100 * lost_area[k] / obj_area[k]:.2g} % of its area)"
