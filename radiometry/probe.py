@@ -122,8 +122,9 @@ def probe_progress(scene, at, normal, *, wo=None, material=None, samples=None, e
     chunk : int
         Samples per step.
     tangent : (3,) float, optional
-        World-space tangent hint; default the material's, else (anisotropic
-        materials only) :data:`radiometry.shading.DEFAULT_TANGENT`, with a note.
+        World-space tangent hint; default (or zero) the material's, else
+        (anisotropic materials only) :data:`radiometry.shading.DEFAULT_TANGENT`,
+        with a note.
     """
     p = as_vectors("at", at).reshape(1, 3)
     n = as_directions("normal", normal).reshape(1, 3)
@@ -148,10 +149,11 @@ def probe_progress(scene, at, normal, *, wo=None, material=None, samples=None, e
     if sampler not in KINDS:
         raise ValueError(f"sampler must be one of {', '.join(KINDS)}, got {sampler!r}")
     seed = settings.seed if seed is None else seed
-    if tangent is None:
+    tangent = None if tangent is None else as_vectors("tangent", tangent).reshape(1, 3)
+    if tangent is None or not np.any(tangent):  # zero: no tangent given, as in make_surface
         tangent, tangent_notes = tangent_hint(scene.materials[m], "the probe point")
         notes += tangent_notes
-    tangent = np.zeros((1, 3)) if tangent is None else as_vectors("tangent", tangent).reshape(1, 3)
+    tangent = np.zeros((1, 3)) if tangent is None else np.asarray(tangent, dtype=np.float64).reshape(1, 3)
 
     white = _white(scene.materials)
     plans = plans_for(scene, estimator, on_surface=False)
