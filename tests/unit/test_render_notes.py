@@ -17,7 +17,6 @@ import numpy as np
 from radiometry.probe import probe
 from radiometry.render import render
 from radiometry.scene import SceneWarning, load_scene, parse_scene
-from radiometry.shading import exact_fallbacks
 
 HERE = Path(__file__).parent
 SCENES = Path(__file__).parents[2] / "experiments" / "scenes"
@@ -56,6 +55,8 @@ def test_exact_shading_names_the_objects_it_shades_with_phong_normals():
 
 
 def test_the_shipped_exact_scenes_need_no_note():
+    from radiometry.shading import exact_fallbacks
+
     # Their floors are flat (Phong normals are exact there), their spheres analytic.
     for name in ("envmap_sun", "ggx_dome", "lambert_dome"):
         assert exact_fallbacks(load_scene(SCENES / f"{name}.toml")) == [], name
