@@ -1152,7 +1152,8 @@ class EnvMapLight(HemisphericalLight):
         ----------
         path : str or Path
             The image; a grey (H, W) image is used for all three channels and
-            an alpha channel (H, W, 4) is dropped.
+            an alpha channel (H, W, 4) is dropped if it is 1 everywhere (a
+            radiance map has no transparency: any other alpha is refused).
         up, rotation
             As for :class:`EnvMapLight`.
         scale : float
@@ -1169,6 +1170,10 @@ class EnvMapLight(HemisphericalLight):
         if img.ndim == 2:
             img = np.repeat(img[:, :, None], 3, axis=2)
         elif img.ndim == 3 and img.shape[2] == 4:
+            alpha = img[:, :, 3]
+            if np.any(alpha != 1.0):
+                raise ValueError(f"{path}: the alpha channel must be 1 everywhere or absent (a radiance map has "
+                                 f"no transparency), got values in [{np.nanmin(alpha):g}, {np.nanmax(alpha):g}]")
             img = img[:, :, :3]
         try:
             return cls(img * float(s), up=up, rotation=rotation)
