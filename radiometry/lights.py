@@ -229,6 +229,21 @@ class DeltaLight(Light):
             (..., 3) for an RGB light.
         """
 
+    @abc.abstractmethod
+    def peak_irradiance(self, distance: float) -> float:
+        """The largest channel of the irradiance on a surface facing the light at ``distance``.
+
+        Parameters
+        ----------
+        distance : float
+            World units, > 0 (ignored by a directional light).
+
+        Returns
+        -------
+        float
+            W/m²; ``inf`` where the attenuation is unbounded.
+        """
+
 
 @dataclass(frozen=True, eq=False)
 class PointLight(DeltaLight):
@@ -286,6 +301,11 @@ class PointLight(DeltaLight):
         on_light = d <= _ON_LIGHT
         factor = np.where(on_light, 0.0, self.attenuation(np.where(on_light, 1.0, d)))
         return Incident(wi, d, _scale(factor, self.intensity))
+
+    def peak_irradiance(self, distance: float) -> float:
+        """``max(I) f_att(distance)``, W/m² (0 for a black light, whatever the attenuation)."""
+        peak = float(np.max(self.intensity))
+        return 0.0 if peak == 0.0 else peak * float(self.attenuation(distance))
 
 
 @kernel
@@ -354,6 +374,10 @@ class DirectionalLight(DeltaLight):
         lead = p.shape[:-1]
         wi = np.broadcast_to(self.direction, p.shape).copy()
         return Incident(wi, np.full(lead, np.inf), _scale(np.ones(lead), self.irradiance))
+
+    def peak_irradiance(self, distance: float) -> float:
+        """``max(E)``, W/m², at any distance."""
+        return float(np.max(self.irradiance))
 
 
 @dataclass(frozen=True, eq=False)
@@ -718,6 +742,11 @@ class HemisphericalLight(Light):
 
     @property
     @abc.abstractmethod
+    def peak_radiance(self) -> float:
+        """The largest radiance of any channel in any direction, W/(m² sr)."""
+
+    @property
+    @abc.abstractmethod
     def power(self) -> float:
         """∫ Y(L(ω)) dω over the sphere (luminance-weighted radiance times sr, W/m²).
 
@@ -818,6 +847,11 @@ class _TwoSided(HemisphericalLight):
     """
 
     _halves: _Halves
+
+    @property
+    def peak_radiance(self) -> float:
+        """The larger of the two halves' radiances, largest channel."""
+        return float(self._halves.radiance.max())
 
     @property
     def power(self) -> float:
@@ -1058,6 +1092,11 @@ class EnvMapLight(HemisphericalLight):
 
     # -- properties the estimators plan with ----------------------------------
     @property
+    def peak_radiance(self) -> float:
+        """The brightest texel's largest channel."""
+        return float(self.image.max())
+
+    @property
     def power(self) -> float:
         """Σ Y(texel) ΔΩ(texel) over the map."""
         return self._power
@@ -1113,7 +1152,8 @@ class EnvMapLight(HemisphericalLight):
         ----------
         path : str or Path
             The image; a grey (H, W) image is used for all three channels and
-            an alpha channel (H, W, 4) is dropped.
+            an alpha channel (H, W, 4) is dropped if it is 1 everywhere (a
+            radiance map has no transparency: any other alpha is refused).
         up, rotation
             As for :class:`EnvMapLight`.
         scale : float
@@ -1130,6 +1170,10 @@ class EnvMapLight(HemisphericalLight):
         if img.ndim == 2:
             img = np.repeat(img[:, :, None], 3, axis=2)
         elif img.ndim == 3 and img.shape[2] == 4:
+            alpha = img[:, :, 3]
+            if np.any(alpha != 1.0):
+                raise ValueError(f"{path}: the alpha channel must be 1 everywhere or absent (a radiance map has "
+                                 f"no transparency), got values in [{np.nanmin(alpha):g}, {np.nanmax(alpha):g}]")
             img = img[:, :, :3]
         try:
             return cls(img * float(s), up=up, rotation=rotation)
