@@ -58,6 +58,7 @@ import numpy as np
 
 from .brdfs import BRDF, MODELS, SAMPLE_DIMS, Flags, make_brdf
 from .chi2 import _cell_integrals, chi2_directions, sidak
+from .coverage import warn_unseen_lobe, warn_unseen_lobe_mean
 from .frames import Frame, dot, reflect, spherical_direction
 from .samplers import KINDS, as_generator, points
 from .validation import as_directions, check_range
@@ -588,6 +589,14 @@ def albedo(
         ``(M,)`` or ``(M, 3)``. Delta models take one exact sample
         (whatever the estimator: eval cannot see a delta lobe), stderr 0.
 
+    Warns
+    -----
+    radiometry.coverage.UnseenLobeWarning
+        When the uniform or cosine estimator is expected to put fewer than
+        :data:`radiometry.coverage.MIN_LOBE_HITS` samples in the model's
+        lobe at some direction: the estimate and its standard error are then
+        not to be trusted.
+
     References
     ----------
     Pharr, Jakob, Humphreys, pbrt-v4 ``bsdfs_test.cpp`` (energy tests);
@@ -598,6 +607,7 @@ def albedo(
     if w.ndim not in (1, 2):
         raise ValueError(f"wo must have shape (3,) or (M, 3), got shape {w.shape}")
     rows = w.reshape(-1, 3)
+    warn_unseen_lobe(brdf, rows, estimator, samples, what="reflectance R(w)" if incident else "albedo ρ(wo)")
     fresh = not isinstance(seed, np.random.Generator)
     shared = None if fresh else seed
     means, errs = [], []
@@ -649,8 +659,15 @@ def hemispherical_albedo(
     -------
     AlbedoResult
         Scalar or ``(3,)`` albedo and stderr.
+
+    Warns
+    -----
+    radiometry.coverage.UnseenLobeWarning
+        As :func:`albedo`, with the lobe hits averaged over wo
+        (:func:`radiometry.coverage.mean_lobe_hits`).
     """
     samples, chunk = _validate_estimation(estimator, sampler, samples, chunk)
+    warn_unseen_lobe_mean(brdf, estimator, samples, what="hemispherical albedo")
 
     def draw(m, rng):
         u_wo, u = _estimator_points(sampler, m, 2, estimator, brdf, rng)

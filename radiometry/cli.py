@@ -445,6 +445,30 @@ def _parse_count(text: str, what: str) -> int:
     return int(value)
 
 
+def _with_notes(verb: str, call):
+    """``call()``, its UnseenLobeWarnings printed on stderr as one line each and returned as notes for --json.
+
+    Returns
+    -------
+    result, notes : whatever ``call`` returns, list of str
+    """
+    import warnings
+
+    from .coverage import UnseenLobeWarning
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", UnseenLobeWarning)
+        result = call()
+    notes = []
+    for w in caught:
+        if not issubclass(w.category, UnseenLobeWarning):
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+            continue
+        notes.append(str(w.message))
+        print(f"radiometry {verb}: warning: {w.message}", file=sys.stderr)
+    return result, notes
+
+
 def _cmd_albedo(args) -> int:
     import numpy as np
     from tqdm import tqdm
@@ -461,10 +485,11 @@ def _cmd_albedo(args) -> int:
     brdf = make_brdf(args.model, **parse_params(args.param))
     wo = spherical_direction(np.radians(theta), np.radians(phi))
     with tqdm(total=samples, unit="samples", leave=False, disable=not sys.stderr.isatty()) as bar:
-        result = albedo(brdf, wo, samples=samples, estimator=args.estimator, sampler=args.sampler,
-                        seed=args.seed, incident=args.incident, progress=bar.update)
+        result, notes = _with_notes("albedo", lambda: albedo(
+            brdf, wo, samples=samples, estimator=args.estimator, sampler=args.sampler,
+            seed=args.seed, incident=args.incident, progress=bar.update))
     if args.json:
-        _print_json(result.to_dict())
+        _print_json({**result.to_dict(), "notes": notes})
         return 0
     a, e = np.atleast_1d(result.albedo), np.atleast_1d(result.stderr)
     value = ", ".join(f"{x:.6g} ± {s:.2g}" for x, s in zip(a, e))

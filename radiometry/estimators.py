@@ -340,18 +340,6 @@ class Plan:
     reason: str
 
 
-def _brdf_sharpness(brdf: BRDF) -> float:
-    """A rough lobe width in radians (small = sharp), for ``auto``."""
-    p = brdf.params()
-    if "alpha_x" in p:
-        return float(np.sqrt(p["alpha_x"] * p["alpha_y"]))
-    for key in ("n", "nu"):
-        if key in p:
-            n = p[key] if key == "n" else np.sqrt(p["nu"] * p["nv"])
-            return float(np.sqrt(2.0 / (n + 2.0)))
-    return 1.0
-
-
 def plan(scene, brdf: BRDF, estimator: str, hemi: HemisphereSum, *, on_surface: bool = True) -> Plan:
     """Choose the strategy for ``brdf`` in ``scene`` (``auto``) or accept the requested one.
 
@@ -375,7 +363,7 @@ def plan(scene, brdf: BRDF, estimator: str, hemi: HemisphereSum, *, on_surface: 
         return Plan("closed-form", "Lambert under an unoccluded uniform dome: L_o = kd L exactly")
     if isinstance(brdf, Lambert) and all(getattr(light, "is_smooth", False) for light in hemi.lights):
         return Plan("cosine", "diffuse surface under smooth light: cosine sampling matches the integrand")
-    width = _brdf_sharpness(brdf)
+    width = brdf.lobe_width()
     peaked = any(getattr(light, "is_peaked", False) for light in hemi.lights)
     if width < 0.2 and not peaked:
         return Plan("brdf", f"sharp lobe (width {width:.2g} rad) under smooth light")

@@ -21,6 +21,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from .brdfs import Lambert
+from .coverage import unseen_lobe_notes
 from .estimators import EXACT_STRATEGIES, HEMI_DIMS, make_surface, shade
 from .render import estimator_notes, plans_for, show_notes
 from .samplers import KINDS, points
@@ -160,6 +161,8 @@ def probe_progress(scene, at, normal, *, wo=None, material=None, samples=None, e
     plan_r = plans[m]
     plan_e = plans_for(scene, estimator, white, on_surface=False)[m]
     notes += estimator_notes(scene, estimator, plans, {m})
+    # The viewer's side is the front face (two-sided surfaces), hence |cos|.
+    notes += unseen_lobe_notes(scene.materials, {m: plan_r}, abs(float(wo[0] @ n[0])), samples, what="probe radiance")
     exact = plan_r.strategy in EXACT_STRATEGIES and plan_e.strategy in EXACT_STRATEGIES
     if exact:
         if asked is not None and asked > 1:

@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .coverage import unseen_lobe_notes
 from .estimators import ESTIMATORS, EXACT_STRATEGIES, HEMI_DIMS, HemisphereSum, Plan, needs_shadow_rays, plan, shade
 from .jit import kernel
 from .lights import _ON_LIGHT, AmbientLight, DeltaLight, HemisphericalLight
@@ -285,7 +286,12 @@ def render(
             notes += exact_fallbacks(scene)
         elif shading in ("flat", "gouraud") and scene.discrete_lights and needs_shadow_rays(scene):
             notes += lost_shadows(scene, geom, shading, caster)
-    notes += estimator_notes(scene, estimator, plans, {o.material for o in scene.objects})
+    shown = {o.material for o in scene.objects}
+    notes += estimator_notes(scene, estimator, plans, shown)
+    # Seen along the normal, the most favourable view for either blind density: a lobe missed
+    # there is missed at every pixel.
+    notes += unseen_lobe_notes(scene.materials, {k: plans[k] for k in sorted(shown)}, 1.0, spp,
+                               what=f"render at {spp} spp, viewed along the normal")
     show_notes(notes)
     # Pixel jitter, and a hemisphere sample only where some material draws one: a scene lit by
     # delta lights alone (or shaded in closed form) has nothing else random to draw.

@@ -109,6 +109,10 @@ class AshikhminShirley(LobeMixture):
             flags |= Flags.ANISOTROPIC
         return flags
 
+    def lobe_width(self) -> float:
+        """sqrt(2 / (sqrt(nu nv) + 2)), as a cosine-power lobe of the mean exponent (see :meth:`BRDF.lobe_width`)."""
+        return float(np.sqrt(2.0 / (np.sqrt(self.nu * self.nv) + 2.0)))
+
     def _diffuse_colour(self):
         """Rd (1 − Rs), the diffuse term's colour."""
         return np.asarray(self.Rd) * (1.0 - np.asarray(self.Rs))

@@ -43,6 +43,7 @@ from ..warps import split_unit
 
 __all__ = [
     "SAMPLE_DIMS",
+    "DIFFUSE_LOBE_WIDTH",
     "Flags",
     "Sample",
     "ParamSpec",
@@ -55,6 +56,9 @@ __all__ = [
 ]
 
 SAMPLE_DIMS = 3
+
+#: Lobe width (radians) of a diffuse-only model: see :meth:`BRDF.lobe_width`.
+DIFFUSE_LOBE_WIDTH = 1.0
 
 
 class Flags(enum.Flag):
@@ -306,6 +310,31 @@ class BRDF:
     def albedo(self, wo: np.ndarray) -> np.ndarray | None:
         """Closed-form directional albedo ρ(wo), or None where none is known."""
         return None
+
+    def lobe_width(self) -> float:
+        """Angular scale of the model's sharpest lobe, radians (small = sharp).
+
+        The half-angle of a cone about the lobe's peak that holds a
+        substantial part of its mass: what ``auto`` estimator planning and
+        the unseen-lobe check (:mod:`radiometry.coverage`) need. A glossy
+        lobe's peak is the mirror direction of wo, a diffuse one's the normal.
+
+        The default serves diffuse-only models (flags without ``GLOSSY`` or
+        ``DELTA``): the cosine lobe about the normal, width
+        :data:`DIFFUSE_LOBE_WIDTH` = 1 rad, whose cone holds sin²(1) ≈ 71 %
+        of the cosine-weighted mass. Every other model must override it.
+
+        Raises
+        ------
+        NotImplementedError
+            For a model with a glossy or delta lobe that defines no width.
+        """
+        if self.flags & (Flags.GLOSSY | Flags.DELTA):
+            raise NotImplementedError(
+                f"{type(self).name or type(self).__name__}: a glossy or delta model must define "
+                "lobe_width(); the diffuse default of 1 rad would hide its lobe"
+            )
+        return DIFFUSE_LOBE_WIDTH
 
     def __repr__(self) -> str:
         args = ", ".join(f"{k}={v!r}" for k, v in self.params().items())

@@ -489,6 +489,10 @@ class Microfacet(BRDF):
         f = Flags.GLOSSY | Flags.RECIPROCAL | Flags.ENERGY_CONSERVING
         return f | Flags.ANISOTROPIC if self.alpha_x != self.alpha_y else f
 
+    def lobe_width(self) -> float:
+        """sqrt(αx αy), the RMS slope of the microfacet normals (see :meth:`BRDF.lobe_width`)."""
+        return float(np.sqrt(self.alpha_x * self.alpha_y))
+
     # -- the distribution -----------------------------------------------
     def D(self, h: np.ndarray) -> np.ndarray:
         """Normal distribution D(h) in 1/sr, 0 for h below the horizon.

@@ -41,6 +41,10 @@ class Mirror(BRDF):
     def flags(self) -> Flags:
         return Flags.DELTA | Flags.RECIPROCAL | Flags.ENERGY_CONSERVING
 
+    def lobe_width(self) -> float:
+        """0: a delta lobe (see :meth:`BRDF.lobe_width`)."""
+        return 0.0
+
     def eval(self, wo, wi):
         return colour_sum(np.zeros(np.broadcast_shapes(wo.shape, wi.shape)[:-1]), self.ks)
 

@@ -323,6 +323,13 @@ class _CosinePowerModel(LobeMixture):
         """Per channel, whether kd + ks exceeds 1 (beyond the rounding of decimal inputs)."""
         return np.asarray(self.kd) + np.asarray(self.ks) > 1.0 + _SUM_SLACK
 
+    def lobe_width(self) -> float:
+        """sqrt(2 / (n + 2)), the RMS angle of the cosine-power lobe (see :meth:`BRDF.lobe_width`).
+
+        The width of that lobe even when ks = 0 and the model is diffuse.
+        """
+        return float(np.sqrt(2.0 / (self.n + 2.0)))
+
     def _lobe_flags(self) -> Flags:
         diffuse = Flags.DIFFUSE if np.any(np.asarray(self.kd) > 0) else Flags.NONE
         glossy = Flags.GLOSSY if np.any(np.asarray(self.ks) > 0) else Flags.NONE

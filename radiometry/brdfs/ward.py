@@ -278,6 +278,10 @@ class Ward(BRDF):
             f |= Flags.ENERGY_CONSERVING
         return f
 
+    def lobe_width(self) -> float:
+        """sqrt(αx αy), the RMS slope of the specular lobe (see :meth:`BRDF.lobe_width`)."""
+        return float(np.sqrt(self.alpha_x * self.alpha_y))
+
     @property
     def _p_specular(self) -> float:
         """Probability of sampling the specular lobe (1 when the BRDF is 0)."""

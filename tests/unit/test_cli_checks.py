@@ -45,7 +45,7 @@ def test_albedo_json_ggx_at_unit_roughness_has_a_small_stderr(capsys):
                           "--theta", "0", "--samples", "1000000", "--json")
     assert code == 0
     data = json.loads(out)
-    assert set(data) == {"albedo", "stderr", "samples"}
+    assert set(data) == {"albedo", "stderr", "samples", "notes"} and data["notes"] == []
     assert data["stderr"] < 1e-3 and data["samples"] == 1_000_000
     assert 0.2 < data["albedo"] < 0.4
 
