@@ -239,3 +239,17 @@ def test_hemispherical_albedo_lobe_hits_and_warning():
     with warnings.catch_warnings():
         warnings.simplefilter("error", UnseenLobeWarning)
         hemispherical_albedo(MODELS["ggx"](alpha_x=0.3, alpha_y=0.3), samples=1 << 14, estimator="uniform")
+
+
+def test_cli_probe_note_on_stderr_and_in_json(capsys, tmp_path):
+    path = tmp_path / "sharp.toml"
+    path.write_text('[materials.shiny]\nbrdf = "ggx"\nalpha_x = 1e-3\nalpha_y = 1e-3\n\n'
+                    '[[lights]]\ntype = "sky"\nsky = 1.0\nground = 0.2\n')
+    argv = ["probe", str(path), "--at", "0,0,0", "--normal", "0,0,1", "--samples", "4096", "--json"]
+    assert main(argv + ["--estimator", "uniform"]) == 0
+    out, err = capsys.readouterr()
+    notes = json.loads(out)["notes"]
+    assert len(notes) == 1 and "'shiny'" in notes[0] and f"radiometry probe: note: {notes[0]}" in err
+    assert main(argv + ["--estimator", "brdf"]) == 0
+    out, err = capsys.readouterr()
+    assert json.loads(out)["notes"] == [] and "note" not in err
