@@ -72,11 +72,16 @@ def test_beckmann_lobe_hits_under_cosine_sampling():
     np.testing.assert_allclose(hits, [(1 << 20) * math.cos(math.radians(30.0)) * math.sin(1e-4) ** 2], rtol=1e-9)
 
 
-def test_the_threshold_separates_the_ordinary_from_the_blind():
-    # The figures the threshold's documentation quotes, from the closed forms above.
-    assert 0.5 * (1 << 16) * (1.0 - math.cos(0.3)) > 100 * MIN_LOBE_HITS       # GGX 0.3, uniform, 2^16 (÷2: grazing)
-    assert (1 << 16) * math.sin(1.0) ** 2 > 100 * MIN_LOBE_HITS                # Lambert, cosine
-    assert (1 << 24) * math.sin(1e-4) ** 2 < MIN_LOBE_HITS / 10                # α = 1e-4, even at 2^24
+def test_the_threshold_is_orders_of_magnitude_from_both_sides():
+    # MIN_LOBE_HITS's documented margins: the ordinary cases at their worst direction (grazing,
+    # half the cone below the horizon) are > 100x above it, α = 1e-4 even at 2^24 samples 10x below.
+    grazing, normal = spherical_direction(math.pi / 2, 0.0)[None], np.array([[0.0, 0.0, 1.0]])
+    ggx, lambert = MODELS["ggx"](alpha_x=0.3, alpha_y=0.3), MODELS["lambert"]()
+    assert expected_lobe_hits(ggx, grazing, "uniform", 1 << 16)[0] > 100 * MIN_LOBE_HITS
+    assert expected_lobe_hits(lambert, grazing, "cosine", 1 << 16)[0] > 100 * MIN_LOBE_HITS
+    sharp = MODELS["beckmann"](alpha_x=1e-4, alpha_y=1e-4)
+    assert expected_lobe_hits(sharp, normal, "uniform", 1 << 24)[0] < MIN_LOBE_HITS / 10
+    assert expected_lobe_hits(sharp, normal, "cosine", 1 << 24)[0] < MIN_LOBE_HITS / 10
 
 
 # -- the warning, both sides -------------------------------------------------------
