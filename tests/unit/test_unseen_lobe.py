@@ -23,12 +23,12 @@ from radiometry.coverage import (
     UnseenLobeWarning,
     cone_mass,
     expected_lobe_hits,
+    unseen_lobe_notes,
 )
-from radiometry.estimators import HemisphereSum, plan
 from radiometry.frames import spherical_direction
 from radiometry.probe import probe
 from radiometry.render import plans_for, render
-from radiometry.scene import load_scene, parse_scene
+from radiometry.scene import SceneWarning, load_scene, parse_scene
 
 SCENES = Path(__file__).resolve().parents[2] / "experiments" / "scenes"
 
@@ -176,36 +176,33 @@ def _sharp_dome(estimator, alpha=1e-3):
     return parse_scene(doc, base_dir=Path("."))
 
 
-def test_probe_warns_for_a_blind_estimator_only():
+def _lobe_notes(notes):
+    return [n for n in notes if "in the lobe" in n]
+
+
+def test_probe_notes_a_blind_estimator_only():
+    # Probe's notes convention: a SceneWarning on stderr and the result's "notes".
     scene = _sharp_dome("auto")
-    with pytest.warns(UnseenLobeWarning, match="probe radiance of material 'shiny'.*uniform estimator"):
-        probe(scene, [0, 0, 0], [0, 0, 1], wo=[0, 0, 1], samples=4096, estimator="uniform")
-    with warnings.catch_warnings():
-        warnings.simplefilter("error", UnseenLobeWarning)
-        probe(scene, [0, 0, 0], [0, 0, 1], wo=[0, 0, 1], samples=4096, estimator="auto")
+    with pytest.warns(SceneWarning, match="probe radiance of material 'shiny'.*uniform estimator"):
+        blind = probe(scene, [0, 0, 0], [0, 0, 1], wo=[0, 0, 1], samples=4096, estimator="uniform")
+    assert len(_lobe_notes(blind["notes"])) == 1
+    seen = probe(scene, [0, 0, 0], [0, 0, 1], wo=[0, 0, 1], samples=4096, estimator="auto")
+    assert _lobe_notes(seen["notes"]) == []
 
 
-def test_render_warns_for_a_blind_estimator_only():
-    with pytest.warns(UnseenLobeWarning, match="render at 16 spp.*'shiny'.*cosine estimator"):
-        render(_sharp_dome("cosine"), progress=False)
-    with warnings.catch_warnings():
-        warnings.simplefilter("error", UnseenLobeWarning)
-        render(_sharp_dome("auto"), progress=False)
+def test_render_notes_a_blind_estimator_only():
+    with pytest.warns(SceneWarning, match="render at 16 spp.*'shiny'.*cosine estimator"):
+        blind = render(_sharp_dome("cosine"), progress=False)
+    assert len(_lobe_notes(blind.notes)) == 1
+    assert _lobe_notes(render(_sharp_dome("auto"), progress=False).notes) == []
 
 
 @pytest.mark.parametrize("path", sorted(SCENES.glob("*.toml")), ids=lambda p: p.stem)
 def test_the_shipped_scenes_own_estimators_stay_quiet(path):
     # render's own check, run on each shipped scene's plans without rendering it.
-    from radiometry.coverage import warn_unseen_in_plans
-
     scene = load_scene(path)
-    with warnings.catch_warnings():
-        warnings.simplefilter("error", UnseenLobeWarning)
-        warn_unseen_in_plans(scene.materials, plans_for(scene, scene.render.estimator), 1.0,
-                             scene.render.spp, what="render")
-        hemi = HemisphereSum(scene.hemispherical_lights)
-        for m in scene.materials:
-            plan(scene, m.brdf, scene.render.estimator, hemi)
+    plans = plans_for(scene, scene.render.estimator)
+    assert unseen_lobe_notes(scene.materials, plans, 1.0, scene.render.spp, what="render") == []
 
 
 # -- the CLI: a note on stderr and in --json ---------------------------------------
@@ -217,16 +214,16 @@ def test_cli_albedo_note_on_stderr_and_in_json(capsys):
     assert code == 0
     notes = json.loads(out)["notes"]
     assert len(notes) == 1 and "beckmann" in notes[0] and "brdf estimator" in notes[0]
-    assert f"radiometry albedo: note: {notes[0]}" in err
+    assert f"radiometry albedo: warning: {notes[0]}" in err
 
 
 def test_cli_albedo_default_command_has_no_note(capsys):
     code = main(["albedo", "lambert", "--theta", "30", "--samples", "4096", "--estimator", "cosine", "--json"])
     out, err = capsys.readouterr()
-    assert code == 0 and json.loads(out)["notes"] == [] and "note" not in err
+    assert code == 0 and json.loads(out)["notes"] == [] and "warning" not in err
     assert main(["albedo", "ggx", "--theta", "30", "--samples", "4096", "--json"]) == 0
     out, err = capsys.readouterr()
-    assert json.loads(out)["notes"] == [] and "note" not in err
+    assert json.loads(out)["notes"] == [] and "warning" not in err
 
 
 def test_hemispherical_albedo_lobe_hits_and_warning():
@@ -246,15 +243,14 @@ def test_hemispherical_albedo_lobe_hits_and_warning():
         hemispherical_albedo(MODELS["ggx"](alpha_x=0.3, alpha_y=0.3), samples=1 << 14, estimator="uniform")
 
 
-def test_cli_probe_note_on_stderr_and_in_json(capsys, tmp_path):
+def test_cli_probe_note_in_json(capsys, tmp_path):
     path = tmp_path / "sharp.toml"
     path.write_text('[materials.shiny]\nbrdf = "ggx"\nalpha_x = 1e-3\nalpha_y = 1e-3\n\n'
                     '[[lights]]\ntype = "sky"\nsky = 1.0\nground = 0.2\n')
     argv = ["probe", str(path), "--at", "0,0,0", "--normal", "0,0,1", "--samples", "4096", "--json"]
-    assert main(argv + ["--estimator", "uniform"]) == 0
-    out, err = capsys.readouterr()
-    notes = json.loads(out)["notes"]
-    assert len(notes) == 1 and "'shiny'" in notes[0] and f"radiometry probe: note: {notes[0]}" in err
+    with pytest.warns(SceneWarning, match="in the lobe"):
+        assert main(argv + ["--estimator", "uniform"]) == 0
+    notes = _lobe_notes(json.loads(capsys.readouterr().out)["notes"])
+    assert len(notes) == 1 and "'shiny'" in notes[0] and "brdf estimator" in notes[0]
     assert main(argv + ["--estimator", "brdf"]) == 0
-    out, err = capsys.readouterr()
-    assert json.loads(out)["notes"] == [] and "note" not in err
+    assert _lobe_notes(json.loads(capsys.readouterr().out)["notes"]) == []
