@@ -3,17 +3,29 @@
 Every output goes to a temporary name in the destination folder and is then
 renamed over the target (``os.replace`` is atomic on POSIX), so an
 interrupted run leaves either the previous file or the new one, never a
-truncated one.
+truncated one. Each writer's temporary name is its own (``mkstemp``), so two
+processes writing one file leave one whole file and no stray temporary; a
+folder that several files make up together (an experiment, a fit) is held
+with :func:`lock_folder` so that a second writer is refused, not interleaved.
+
+Readers check what a file is before a library parses it, so that a wrong
+file gets one line naming the problem (a symbolic-link loop, a PNG under an
+``.npy`` name, a truncated OpenEXR) rather than the library's guess.
 """
 
 from __future__ import annotations
 
 import contextlib
+import errno
 import io
 import json
 import math
 import os
+import socket
+import stat
+import sys
 import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
@@ -27,6 +39,10 @@ __all__ = [
     "load_image",
     "tonemap",
     "IMAGE_FORMATS",
+    "LOCK_NAME",
+    "FolderBusy",
+    "lock_folder",
+    "check_input_file",
 ]
 
 IMAGE_FORMATS = (".npy", ".pfm", ".png", ".exr", ".hdr")
@@ -87,6 +103,122 @@ def write_json(path, data) -> None:
     write_text(path, json.dumps(data, indent=2, sort_keys=False, default=_json_default, allow_nan=False) + "\n")
 
 
+#: The lock file :func:`lock_folder` keeps in the folder it holds.
+LOCK_NAME = ".radiometry.lock"
+
+
+class FolderBusy(RuntimeError):
+    """An output folder is held by another running process (the CLI exits with ``exit_status``)."""
+
+    exit_status = 4
+
+
+# Folders this process holds: resolved path -> [lock file descriptor, nesting depth].
+_HELD: dict[Path, list] = {}
+
+
+@contextlib.contextmanager
+def lock_folder(folder, *, note=None):
+    """Hold ``folder`` (created if missing) for this process, or raise :class:`FolderBusy`.
+
+    The lock is an exclusive ``flock`` on ``folder/.radiometry.lock``, which
+    records the holder's pid, host and start time; the kernel releases the
+    flock when the holder dies, so a lock file left by a killed process is
+    taken over (with a note naming the dead holder) and never blocks. The
+    file is removed on release. Re-entrant within one process.
+
+    Parameters
+    ----------
+    folder : str or Path
+    note : callable ``(str) -> None``, optional
+        Told when a stale lock is taken over (default: print to stderr).
+
+    Raises
+    ------
+    FolderBusy
+        When another live process holds the folder; the message names it.
+    """
+    import fcntl
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    key = folder.resolve()
+    if key in _HELD:
+        _HELD[key][1] += 1
+        try:
+            yield
+        finally:
+            _HELD[key][1] -= 1
+        return
+    path = key / LOCK_NAME
+    while True:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = _lock_holder(fd) or "a process that has not yet written its pid"
+            os.close(fd)
+            raise FolderBusy(f"output folder {folder} is in use by another radiometry process ({holder}); "
+                             "wait for it to finish or choose another output folder") from None
+        # The previous holder may have removed the file between our open and our flock:
+        # then we hold an orphan, and must lock the file that is there now.
+        try:
+            current = os.stat(path)
+        except FileNotFoundError:
+            current = None
+        mine = os.fstat(fd)
+        if current is not None and (current.st_ino, current.st_dev) == (mine.st_ino, mine.st_dev):
+            break
+        os.close(fd)
+    stale = _lock_holder(fd)
+    if stale:
+        (note or (lambda m: print(m, file=sys.stderr, flush=True)))(
+            f"note: took over the lock of {folder} left by {stale}, which exited without releasing it")
+    os.ftruncate(fd, 0)
+    os.pwrite(fd, f"pid {os.getpid()} on {socket.gethostname()}, since "
+                  f"{time.strftime('%Y-%m-%d %H:%M:%S %Z')}\n".encode(), 0)
+    _HELD[key] = [fd, 1]
+    try:
+        yield
+    finally:
+        del _HELD[key]
+        # Removed while still locked, so no other process can lock this file once we let go.
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(path)
+        os.close(fd)
+
+
+def _lock_holder(fd: int) -> str:
+    """The holder a lock file names (``"pid N on HOST, since ..."``), or ``""``."""
+    return os.pread(fd, 512, 0).decode("utf-8", "replace").strip()
+
+
+def check_input_file(path, what: str = "file") -> Path:
+    """``path`` if it is an existing regular file, else a ValueError saying what it is.
+
+    A symbolic-link loop, a broken link, a folder and a device or FIFO (which
+    would block or never end) each get their own message.
+    """
+    path = Path(path)
+    try:
+        info = path.stat()
+    except OSError as exc:
+        if exc.errno == errno.ENOENT and path.is_symlink():
+            reason = f"is a broken symbolic link (to {os.readlink(path)!r})"
+        elif exc.errno == errno.ENOENT:
+            reason = "does not exist"
+        elif exc.errno == errno.ELOOP:
+            reason = "is a loop of symbolic links"
+        else:
+            reason = f"cannot be opened ({exc.strerror or exc})"
+        raise ValueError(f"{what} {path} {reason}") from None
+    if stat.S_ISDIR(info.st_mode):
+        raise ValueError(f"{what} {path} is a folder, not a file")
+    if not stat.S_ISREG(info.st_mode):
+        raise ValueError(f"{what} {path} is not a regular file (a device, FIFO or socket)")
+    return path
+
+
 def tonemap(image: np.ndarray, exposure: float = 1.0) -> np.ndarray:
     """Linear radiance ``(H, W, 3)`` to 8-bit sRGB ``(H, W, 3) uint8``.
 
@@ -95,7 +227,10 @@ def tonemap(image: np.ndarray, exposure: float = 1.0) -> np.ndarray:
     """
     if not (isinstance(exposure, (int, float, np.integer, np.floating)) and math.isfinite(exposure) and exposure >= 0):
         raise ValueError(f"exposure must be a finite number >= 0, got {exposure!r}")
-    x = np.clip(np.asarray(image, dtype=np.float64) * exposure, 0.0, 1.0)
+    # A product past the float64 range is +inf, which the clip turns into white as it would
+    # any value above 1: the overflow changes nothing, so it is not worth a warning.
+    with np.errstate(over="ignore"):
+        x = np.clip(np.asarray(image, dtype=np.float64) * exposure, 0.0, 1.0)
     srgb = np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1.0 / 2.4) - 0.055)
     return np.round(srgb * 255.0).astype(np.uint8)
 
@@ -116,13 +251,31 @@ def save_image(path, image: np.ndarray, *, exposure: float = 1.0) -> None:
 
     ``.npy`` float32 radiance, ``.pfm`` HDR (Portable Float Map), ``.exr``
     (OpenEXR, float32 RGB, ZIP compressed), ``.hdr`` (Radiance RGBE),
-    ``.png`` tone-mapped sRGB preview. Written atomically.
+    ``.png`` tone-mapped sRGB preview (values clipped to [0, 1] after
+    ``exposure``, as tone mapping does). Written atomically.
+
+    Raises
+    ------
+    ValueError
+        For NaN or inf, values beyond the float32 range every format is
+        written from, negative values in ``.hdr`` (RGBE has no sign), or an
+        unknown extension.
     """
     path = Path(path)
     ext = path.suffix.lower()
-    img = np.asarray(image, dtype=np.float32)
-    if not np.all(np.isfinite(img)):
+    raw = np.asarray(image)
+    if raw.dtype.kind not in "biuf":
+        raise ValueError(f"refusing to save {path}: pixels must be real numbers, got dtype {raw.dtype}")
+    if not np.all(np.isfinite(raw)):
         raise ValueError(f"refusing to save {path}: the image contains NaN or inf")
+    peak = float(np.max(np.abs(raw))) if raw.size else 0.0
+    if peak > float(np.finfo(np.float32).max):
+        raise ValueError(f"refusing to save {path}: values up to {peak:g} exceed the float32 range "
+                         f"(|x| <= {float(np.finfo(np.float32).max):.4g}) images are written in")
+    if ext == ".hdr" and raw.size and float(np.min(raw)) < 0.0:
+        raise ValueError(f"refusing to save {path}: Radiance .hdr (RGBE) cannot store negative values "
+                         f"(minimum {float(np.min(raw)):g}); use .npy, .pfm or .exr")
+    img = raw.astype(np.float32)
     if ext == ".npy":
         buf = io.BytesIO()
         np.save(buf, img)
@@ -159,23 +312,61 @@ def _read_pfm(path: Path) -> np.ndarray:
     return arr.astype(np.float32)
 
 
+# Leading bytes of the formats a radiance file is confused with, to name what a file is.
+_SIGNATURES = (
+    (b"\x93NUMPY", ".npy", "an .npy array"),
+    (b"PK\x03\x04", ".npz", "a zip archive (an .npz?)"),
+    (b"v/1\x01", ".exr", "an OpenEXR image"),
+    (b"#?", ".hdr", "a Radiance .hdr image"),
+    (b"PF", ".pfm", "a PFM image"),
+    (b"Pf", ".pfm", "a PFM image"),
+    (b"\x89PNG\r\n\x1a\n", ".png", "a PNG image (8-bit, not linear radiance)"),
+    (b"\xff\xd8\xff", ".jpg", "a JPEG image (8-bit, not linear radiance)"),
+)
+
+
+def _check_signature(path: Path, ext: str) -> None:
+    """Refuse a file whose first bytes are not those of the format its name says."""
+    with open(path, "rb") as f:
+        head = f.read(16)
+    if not head:
+        raise ValueError(f"{path} is empty")
+    found = next(((kind, what) for magic, kind, what in _SIGNATURES if head.startswith(magic)), None)
+    if found is not None and found[0] == ext:
+        return
+    what = found[1] if found else f"unrecognized (it starts with {head[:8]!r})"
+    raise ValueError(f"{path} is not a {ext} file: its contents are {what}; "
+                     f"allowed: .npy, .pfm, .exr, .hdr, each named by its own suffix")
+
+
 def load_image(path) -> np.ndarray:
-    """Read a linear radiance image (``.npy``, ``.pfm``, ``.exr``, ``.hdr``)."""
-    path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"image file {path} does not exist")
+    """Read a linear radiance image (``.npy``, ``.pfm``, ``.exr``, ``.hdr``).
+
+    Returns
+    -------
+    (H, W) or (H, W, C) float32
+        The pixels as stored.
+
+    Raises
+    ------
+    ValueError
+        For a path that is not a regular file, contents that are not the
+        format its suffix names, a truncated or corrupt file, non-real or
+        non-finite pixels, or values beyond float32.
+    """
+    path = check_input_file(path, "image file")
     ext = path.suffix.lower()
+    if ext not in (".npy", ".pfm", ".exr", ".hdr"):
+        raise ValueError(f"unknown image format {ext!r} for {path}; allowed: .npy, .pfm, .exr, .hdr")
     try:
+        _check_signature(path, ext)
         if ext == ".npy":
             try:
                 # Memory-mapped first, so that a header claiming more data than the
                 # file holds is an error rather than a huge allocation.
                 img = np.load(path, allow_pickle=False, mmap_mode="r")
-            except (EOFError, ValueError) as exc:  # empty, truncated or not an .npy at all
+            except (EOFError, ValueError) as exc:  # truncated, or an array of Python objects
                 raise ValueError(f"{path} is not a readable .npy file ({exc})") from None
-            if not isinstance(img, np.ndarray):  # an .npz archive under an .npy name
-                img.close()
-                raise ValueError(f"{path} is not a readable .npy file (it holds a {type(img).__name__})")
         elif ext == ".pfm":
             try:
                 img = _read_pfm(path)
@@ -183,13 +374,11 @@ def load_image(path) -> np.ndarray:
                 raise ValueError(f"{path} is not a readable PFM file ({exc})") from None
         elif ext == ".exr":
             img = _read_exr(path)
-        elif ext == ".hdr":
+        else:
             try:
                 img = _read_rgbe(path)
             except (IndexError, ValueError) as exc:
                 raise ValueError(f"{path} is not a readable Radiance .hdr file ({exc})") from None
-        else:
-            raise ValueError(f"unknown image format {ext!r} for {path}; allowed: .npy, .pfm, .exr, .hdr")
     except OSError as exc:
         raise ValueError(f"cannot read {path}: {exc.strerror or exc}") from None
     img = np.asarray(img)
@@ -229,21 +418,56 @@ def _exr_bytes(img: np.ndarray) -> bytes:
         os.unlink(tmp)
 
 
+@contextlib.contextmanager
+def _captured_output():
+    """Collect what C libraries print to file descriptors 1 and 2 meanwhile.
+
+    OpenEXR's C++ core prints its own diagnostics there on a corrupt file;
+    caught, they become part of one error message instead of noise before it.
+    Yields a list that holds the captured text (one string) on exit.
+    """
+    sys.stdout.flush()
+    sys.stderr.flush()
+    saved = [os.dup(1), os.dup(2)]
+    captured = []
+    with tempfile.TemporaryFile() as sink:
+        os.dup2(sink.fileno(), 1)
+        os.dup2(sink.fileno(), 2)
+        try:
+            yield captured
+        finally:
+            os.dup2(saved[0], 1)
+            os.dup2(saved[1], 2)
+            for fd in saved:
+                os.close(fd)
+            sink.seek(0)
+            captured.append(sink.read().decode("utf-8", "replace"))
+
+
 def _read_exr(path: Path) -> np.ndarray:
     import OpenEXR
 
-    try:
-        with OpenEXR.File(str(path)) as f:
-            ch = f.channels()
-            if "RGB" in ch:
-                return np.asarray(ch["RGB"].pixels, dtype=np.float32)
-            if "RGBA" in ch:
-                return np.asarray(ch["RGBA"].pixels, dtype=np.float32)[:, :, :3]
-            if "Y" in ch:
-                return np.asarray(ch["Y"].pixels, dtype=np.float32)
-            raise ValueError(f"{path} has no RGB, RGBA or Y channels (found {', '.join(ch)})")
-    except (OSError, RuntimeError) as exc:
-        raise ValueError(f"cannot read {path} as OpenEXR: {exc}") from exc
+    error = None
+    with _captured_output() as printed:
+        try:
+            with OpenEXR.File(str(path)) as f:
+                ch = f.channels()
+                pixels = {name: np.asarray(c.pixels, dtype=np.float32) for name, c in ch.items()}
+        except (OSError, RuntimeError, ValueError) as exc:
+            error = exc
+    said = " ".join(printed[0].split())
+    if error is not None or said:
+        # OpenEXR's own words for a short file ("Invalid part index '0': file has 0 parts",
+        # "Unable to open ... for read") point elsewhere; what it printed says more.
+        detail = said or " ".join(str(error).split())
+        raise ValueError(f"{path} is truncated or not a valid OpenEXR file (OpenEXR: {detail})")
+    if "RGB" in pixels:
+        return pixels["RGB"]
+    if "RGBA" in pixels:
+        return pixels["RGBA"][:, :, :3]
+    if "Y" in pixels:
+        return pixels["Y"]
+    raise ValueError(f"{path} has no RGB, RGBA or Y channels (found {', '.join(pixels)})")
 
 
 def _rgbe_bytes(img: np.ndarray) -> bytes:

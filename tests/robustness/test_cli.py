@@ -290,8 +290,8 @@ def _patched(monkeypatch, exc):
 
     real = cli.build_parser
 
-    def parser():
-        p = real()
+    def parser(*only):
+        p = real(*only)
         sub = next(a for a in p._actions if isinstance(a, argparse._SubParsersAction))
         sub.choices["list"].set_defaults(func=boom)
         return p
@@ -318,7 +318,7 @@ def test_any_exception_is_one_line_and_debug_shows_it(monkeypatch, capsys, exc, 
 
 def test_interrupt_while_the_parser_imports_the_library(monkeypatch, capsys):
     # Ctrl-C in the first second (build_parser imports most of the library) was a traceback.
-    def interrupted():
+    def interrupted(*only):
         raise KeyboardInterrupt
 
     monkeypatch.setattr(cli, "build_parser", interrupted)

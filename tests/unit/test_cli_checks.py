@@ -45,7 +45,7 @@ def test_albedo_json_ggx_at_unit_roughness_has_a_small_stderr(capsys):
                           "--theta", "0", "--samples", "1000000", "--json")
     assert code == 0
     data = json.loads(out)
-    assert set(data) == {"albedo", "stderr", "samples"}
+    assert set(data) == {"albedo", "stderr", "samples", "quantity", "inputs", "units", "notes"}
     assert data["stderr"] < 1e-3 and data["samples"] == 1_000_000
     assert 0.2 < data["albedo"] < 0.4
 
@@ -120,10 +120,10 @@ def test_check_unclaimed_violations_exit_0(capsys):
     assert data["failed"] == [] and set(data["violations_found"]) == {"reciprocity", "energy conservation"}
 
 
-def test_check_claimed_failure_exits_1_and_leaves_figures(capsys, monkeypatch, tmp_path):
+def test_check_claimed_failure_exits_3_and_leaves_figures(capsys, monkeypatch, tmp_path):
     monkeypatch.setitem(MODELS, CosineSamplesUniformPdf.name, CosineSamplesUniformPdf)
     code, out, _ = _run(capsys, "check", CosineSamplesUniformPdf.name, "--figures", str(tmp_path))
-    assert code == 1
+    assert code == 3  # its own status: 1 is an internal error
     assert any(line.startswith("sampler chi2") and line.endswith("| fail") for line in out.splitlines())
     assert list(tmp_path.glob("*chi2*.png"))
 
