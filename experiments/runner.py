@@ -4,6 +4,12 @@ An experiment writes into a staging folder ``<out>/.<name>.partial``; only
 when it finishes is the staging folder swapped in for ``<out>/<name>``. An
 interrupted run therefore leaves the previous report intact, and the next
 run finds the stale staging folder and says what was interrupted.
+
+The whole output folder is held with :func:`radiometry.io.lock_folder` while
+a run or a report writes it: a second process is refused with a message
+naming the holder (a staging folder is only ever called interrupted by the
+one process allowed to write there), and a lock left by a killed run is
+taken over with a note.
 """
 
 from __future__ import annotations
@@ -22,7 +28,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 from radiometry import __version__  # noqa: E402
-from radiometry.io import atomic_path, write_json, write_text  # noqa: E402
+from radiometry.io import atomic_path, lock_folder, write_json, write_text  # noqa: E402
 
 from . import MODULES, load  # noqa: E402
 
@@ -88,13 +94,22 @@ def run_experiment(name: str, *, quick: bool, seed: int, out, jobs: int = 1, log
     """Run one experiment and swap its finished folder into ``out/<name>``.
 
     Returns the results dict written to ``results.json``.
+
+    Raises
+    ------
+    radiometry.io.FolderBusy
+        When another process is writing ``out``.
     """
     mods = {load(m).NAME: load(m) for m in MODULES}
     if name not in mods:
         raise ValueError(f"unknown experiment {name!r}; allowed: {', '.join(mods)}")
-    mod = mods[name]
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    with lock_folder(out, note=log):
+        return _run_locked(mods[name], name, quick=quick, seed=seed, out=out, jobs=jobs, log=log)
+
+
+def _run_locked(mod, name: str, *, quick: bool, seed: int, out: Path, jobs: int, log) -> dict:
+    """:func:`run_experiment` once ``out`` is held by this process."""
     notice = _stale_notice(out, name)
     if notice:
         log(notice)
@@ -142,6 +157,12 @@ def run_report(*, quick: bool, seed: int, out, jobs: int = 1, only=None, log=pri
     Returns the path of ``index.html``.
     """
     out = Path(out)
+    with lock_folder(out, note=log):
+        return _report_locked(quick=quick, seed=seed, out=out, jobs=jobs, only=only, log=log)
+
+
+def _report_locked(*, quick: bool, seed: int, out: Path, jobs: int, only, log) -> Path:
+    """:func:`run_report` once ``out`` is held by this process."""
     records = []
     for name, _ in describe_all():
         if only and name not in only:

@@ -58,7 +58,7 @@ from .measurements import MeasurementTable
 from .quantities import photon_rate
 from .rays import RayCaster
 
-__all__ = ["GEOMETRIES", "NOISES", "DEFAULT_AXES", "Setup", "Readings", "grid", "simulate", "measure"]
+__all__ = ["GEOMETRIES", "NOISES", "DEFAULT_AXES", "POISSON_MAX_MEAN", "Setup", "Readings", "grid", "simulate", "measure"]
 
 GEOMETRIES = ("patch", "sphere")
 NOISES = ("none", "gaussian", "poisson")
@@ -78,6 +78,8 @@ _SPHERE_RINGS = 32
 _SPHERE_SEGMENTS = 64
 _ORIGIN = np.zeros(3)
 _NORMAL = np.array([0.0, 0.0, 1.0])
+#: The largest mean numpy's Poisson sampler draws from (``Generator.poisson`` refuses more).
+POISSON_MAX_MEAN = float(np.iinfo(np.int64).max - 10.0 * np.sqrt(np.iinfo(np.int64).max))
 
 
 @dataclass(frozen=True)
@@ -233,7 +235,13 @@ def simulate(brdf: BRDF, angles, setup: Setup = Setup()) -> Readings:
     detectors = setup.detector_distance * wo
     seen = (wo[:, 2] > 0) & caster.visible(points, normals, detectors)
     f_r = np.asarray(brdf.eval(wo, wi), dtype=np.float64)
-    radiance = np.where(seen, f_r * irradiance, 0.0)
+    with np.errstate(over="ignore"):  # an overflow is reported below, in words
+        radiance = np.where(seen, f_r * irradiance, 0.0)
+    if not np.all(np.isfinite(radiance)):
+        worst = int(np.argmax(np.where(np.isfinite(radiance), 0.0, 1.0)))
+        raise ValueError(f"the reflected radiance f_r E overflows float64 (f_r = {f_r[worst]:.3g} 1/sr times "
+                         f"E = {irradiance[worst]:.3g} W/m^2 at row {worst}): lower the intensity "
+                         f"(got {setup.intensity:g} W/sr)")
     return Readings(wo, wi, irradiance, f_r, radiance, lit, seen)
 
 
@@ -262,7 +270,8 @@ def measure(
     sigma_rel : float
         Relative standard deviation of the Gaussian noise, > 0 (``"gaussian"``).
     exposure : float
-        Exposure time t in s, > 0 (``"poisson"``).
+        Exposure time t in s, > 0 (``"poisson"``), such that every reading's
+        expected count f_r k is at most :data:`POISSON_MAX_MEAN` (~9.2e18).
     report_sigma : bool
         With Gaussian noise, write the noise level σ_rel L as the ``sigma``
         column (a calibrated instrument); False leaves it for the fit to infer.
@@ -315,8 +324,15 @@ def measure(
     cols = dict(theta_o=a[:, 0], phi_o=a[:, 1], theta_i=a[:, 2], phi_i=a[:, 3], meta=meta)
     radiance, irradiance = r.radiance[keep], r.irradiance[keep]
     if noise == "poisson":
-        k = photon_rate(irradiance * setup.etendue, setup.wavelength) * exposure
-        counts = rng.poisson(r.f_r[keep] * k).astype(np.float64)
+        with np.errstate(over="ignore"):  # checked below, in words
+            k = photon_rate(irradiance * setup.etendue, setup.wavelength) * exposure
+            mean = r.f_r[keep] * k
+        peak = float(np.max(mean))
+        if not peak <= POISSON_MAX_MEAN:
+            raise ValueError(f"poisson noise: the expected photon count reaches {peak:.3g} in one reading; "
+                             f"allowed: at most {POISSON_MAX_MEAN:.3g} (numpy's Poisson sampler): lower the "
+                             f"exposure (got {exposure:g} s) or the intensity (got {setup.intensity:g} W/sr)")
+        counts = rng.poisson(mean).astype(np.float64)
         return MeasurementTable.from_angles(**cols, counts=counts, expected_per_unit=k)
     if noise == "gaussian":
         value = radiance * (1.0 + sigma_rel * rng.standard_normal(len(radiance)))
