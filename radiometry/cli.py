@@ -387,8 +387,8 @@ def _cmd_probe(args) -> int:
                   seed=settings.seed if args.seed is None else args.seed)
     result = probe(scene, at, normal, **kwargs)
     if result["samples"] != samples:
-        _note(args, f"--samples {samples} not used: {result['estimator']['strategy']} is exact here "
-                    f"({result['samples']} sample)")
+        _note(args, f"--samples {samples} not used: the estimate is exact with {result['samples']} sample "
+                    f"({result['estimator']['reason']})")
     if args.json:
         result["inputs"] = {"scene": args.scene, "at": at, "normal": normal, "wo": wo, "wo_from": wo_from,
                             "material": args.material or (names[0] if names else None),
