@@ -219,7 +219,10 @@ def _parse_number(text: str, what: str) -> float:
 
 def _parse_count(text: str, what: str, low: int, verb: str) -> int:
     """An integer count >= ``low``, also written as 1e6, within its cap."""
-    value = _parse_number(text, what)
+    try:
+        value = int(text)  # exact beyond 2**53, where a float would round
+    except ValueError:
+        value = _parse_number(text, what)
     if value != int(value) or value < low:
         raise UsageError(f"{what} must be an integer >= {low}, got {text!r}")
     return _cap(verb, what, int(value))
