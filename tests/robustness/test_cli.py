@@ -18,34 +18,14 @@ import sys
 from pathlib import Path
 
 import pytest
+from cli_scenes import small_scene
 
 from radiometry import cli
 
 ROOT = Path(__file__).resolve().parents[2]
 ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
 
-SCENE = """\
-[camera]
-position = [0, 0, 4]
-look_at = [0, 0, 0]
-width = 8
-height = 6
-
-[materials.white]
-brdf = "lambert"
-
-[[objects]]
-mesh = "sphere"
-subdivisions = 1
-material = "white"
-
-[[lights]]
-type = "point"
-position = [1, 1, 3]
-
-[render]
-spp = 1
-"""
+SCENE = small_scene()
 NO_CAMERA = """\
 [materials.white]
 brdf = "lambert"

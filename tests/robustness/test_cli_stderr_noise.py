@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from cli_scenes import small_scene
 
 import radiometry
 from radiometry.io import load_image, save_image
@@ -27,29 +28,8 @@ from radiometry.io import load_image, save_image
 ROOT = Path(radiometry.__file__).resolve().parents[1]  # the code under test, also in the subprocess
 
 ENVMAP_SCENE = '[materials.white]\nbrdf = "lambert"\n\n[[lights]]\ntype = "envmap"\nfile = "{file}"\n'
-CAMERA_SCENE = """\
-[camera]
-position = [0, 0, 4]
-look_at = [0, 0, 0]
-width = 8
-height = 6
-
-[materials.white]
-brdf = "lambert"
-
-[[objects]]
-mesh = "sphere"
-subdivisions = 1
-material = "white"
-
-[[lights]]
-type = "point"
-position = [1, 1, 3]
-intensity = 100  # radiance above 1.8, so that radiance x 1e308 overflows float64
-
-[render]
-spp = 1
-"""
+# Radiance above 1.8, so that radiance x 1e308 overflows float64.
+CAMERA_SCENE = small_scene(light='type = "point"\nposition = [1, 1, 3]\nintensity = 100')
 
 
 def _cli(argv, cwd) -> subprocess.CompletedProcess:

@@ -9,26 +9,11 @@ the reason, and each cap must be listed in its verb's ``--help``.
 from __future__ import annotations
 
 import pytest
+from cli_scenes import small_scene
 
 from radiometry import cli
 
-BIG_CAMERA = """\
-[camera]
-position = [0, 0, 4]
-look_at = [0, 0, 0]
-width = 4096
-height = 4096
-
-[materials.white]
-brdf = "lambert"
-
-[[objects]]
-mesh = "sphere"
-material = "white"
-
-[[lights]]
-type = "dome"
-"""
+BIG_CAMERA = small_scene(size="width = 4096\nheight = 4096", light='type = "dome"')
 
 
 def _cap_text(verb, option):

@@ -19,6 +19,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from cli_scenes import small_scene
 
 import radiometry
 from radiometry import cli
@@ -26,29 +27,7 @@ from radiometry import cli
 ROOT = Path(radiometry.__file__).resolve().parents[1]  # the code under test, also in subprocesses
 README = Path(__file__).resolve().parents[2] / "README.md"
 
-SCENE = """\
-[camera]
-position = [0, 0, 4]
-look_at = [0, 0, 0]
-width = 8
-height = 6
-
-[materials.white]
-brdf = "lambert"
-
-[[objects]]
-mesh = "sphere"
-subdivisions = 1
-material = "white"
-
-[[lights]]
-type = "point"
-position = [1, 1, 3]
-
-[render]
-spp = 2
-seed = 5
-"""
+SCENE = small_scene(render="spp = 2\nseed = 5")
 NO_CAMERA = '[materials.white]\nbrdf = "lambert"\n\n[[lights]]\ntype = "directional"\ndirection = [0, 0, 1]\n'
 
 
