@@ -390,8 +390,8 @@ def _cmd_probe(args) -> int:
                   seed=settings.seed if args.seed is None else args.seed)
     result = probe(scene, at, normal, **kwargs)
     if result["samples"] != samples:
-        _note(args, f"--samples {samples} not used: the estimate is exact with {result['samples']} sample "
-                    f"({result['estimator']['reason']})")
+        _note(args, f"the estimate is exact with {result['samples']} sample ({result['estimator']['reason']}): "
+                    f"--samples {samples}, --sampler and --seed are not used")
     if args.json:
         result["inputs"] = {"scene": args.scene, "at": at, "normal": normal, "wo": wo, "wo_from": wo_from,
                             "material": args.material or (names[0] if names else None),

@@ -120,8 +120,8 @@ def test_probe_exact_strategy_says_samples_are_unused(scenes, capsys):
                           "--samples", "4096", "--json")
     data = json.loads(out)
     assert code == 0 and data["samples"] == 1
-    assert data["notes"] == ["--samples 4096 not used: the estimate is exact with 1 sample "
-                             f"({data['estimator']['reason']})"]
+    assert data["notes"] == [f"the estimate is exact with 1 sample ({data['estimator']['reason']}): "
+                             "--samples 4096, --sampler and --seed are not used"]
 
 
 def test_a_library_warning_is_a_one_line_note_in_the_json(scenes, capsys):
