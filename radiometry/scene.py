@@ -1112,7 +1112,9 @@ def _build_envmap(table: dict, at: KeyPath) -> Light:
         path = Path(text) if Path(text).is_absolute() else at.base_dir / text
         if path.suffix.lower() not in ENVMAP_SUFFIXES:
             raise (at / "file").error(f"{text!r} is not an image; allowed suffixes: {', '.join(ENVMAP_SUFFIXES)}")
-        with errors_at(at / "file"):  # load_image says what is wrong with a path that is not a file
+        if not path.exists() and not path.is_symlink():  # load_image names a link loop, a folder, a FIFO
+            raise (at / "file").error(f"file {text!r} does not exist (looked for {path})")
+        with errors_at(at / "file"):
             return _lights.EnvMapLight.from_file(path, scale=scale, **common)
     kind = read_choice(table["builtin"], at / "builtin", tuple(_ENVMAP_BUILTINS), what="built-in environment map")
     readers = _ENVMAP_BUILTINS[kind]
