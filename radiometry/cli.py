@@ -88,7 +88,7 @@ class _GivenOnce:
     def __call__(self, parser, namespace, values, option_string=None):
         given = vars(namespace).setdefault("_given", set())
         if self.dest in given:
-            raise argparse.ArgumentError(self, "given more than once; it takes one value")
+            raise argparse.ArgumentError(self, "given more than once; give it once")
         given.add(self.dest)
         super().__call__(parser, namespace, values, option_string)
 
@@ -517,15 +517,27 @@ def _cmd_gonio(args) -> int:
         raise UsageError("--no-sigma applies to gaussian noise only")
     if args.seed is not None and noise["noise"] == "none":
         raise UsageError("--seed is not used with --noise none (nothing is random); drop it")
+    seed = 0 if args.seed is None else args.seed
     brdf = make_brdf(args.model, **parse_params(args.param))
     axes = {**DEFAULT_AXES, **_parse_grid(args.grid)}
     _cap("gonio", "grid rows", prod(len(v) for v in axes.values()))
     setup = Setup(geometry=args.geometry, intensity=args.intensity, distance=args.distance,
                   detector_distance=args.distance)
     table = measure(brdf, grid(**axes), setup=setup, report_sigma=not args.no_sigma,
-                    seed=0 if args.seed is None else args.seed, **noise)
+                    seed=seed, **noise)
     table.write_csv(args.out)
-    print(f"{args.out}: {len(table)} rows of {table.kind}; dropped {table.meta['dropped']}")
+    if args.json:
+        _print_json(args, {
+            "out": args.out, "rows": len(table), "kind": table.kind, "meta": table.meta,
+            "inputs": {"model": args.model, "params": brdf.params(), **noise, "grid": axes,
+                       "geometry": setup.geometry, "intensity": setup.intensity, "distance": setup.distance,
+                       "seed": None if noise["noise"] == "none" else seed,
+                       "report_sigma": noise["noise"] == "gaussian" and not args.no_sigma},
+            "units": {"grid": "deg", "intensity": "W/sr", "distance": "m", "exposure": "s",
+                      "sigma_rel": "1 (a fraction of the radiance)"},
+        })
+    else:
+        print(f"{args.out}: {len(table)} rows of {table.kind}; dropped {table.meta['dropped']}")
     return 0
 
 
@@ -585,6 +597,7 @@ def _args_gonio(p) -> None:
     p.add_argument("--distance", type=float, default=1.0, help="light and detector distance, m (default 1)")
     p.add_argument("--seed", type=_seed, help="noise seed (default 0; refused with --noise none)")
     p.add_argument("--out", required=True, help="output CSV")
+    p.add_argument("--json", action="store_true", help="print a JSON summary (inputs, rows, units, notes)")
 
 
 def _args_fit(p) -> None:

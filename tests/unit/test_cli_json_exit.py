@@ -155,3 +155,16 @@ def test_options_that_would_do_nothing_are_errors(scenes, capsys, argv, text):
     code, _, err = _run(capsys, *argv)
     assert code == 2 and err == f"radiometry {argv[0]}: error: {text}\n"
     assert not (scenes / "x.npy").exists() and not (scenes / "g.csv").exists()
+
+
+def test_gonio_json_records_the_instrument(scenes, capsys):
+    code, out, err = _run(capsys, "gonio", "lambert", "--param", "kd=0.4", "--noise", "poisson:2",
+                          "--grid", "theta_i=30", "--grid", "phi_i=0", "--grid", "theta_o=0,45", "--grid", "phi_o=0",
+                          "--intensity", "3", "--json", "--out", "g.csv")
+    assert code == 0 and err == ""
+    data = json.loads(out)
+    assert data["rows"] == 2 and data["kind"] == "counts"
+    inputs = data["inputs"]
+    assert inputs["grid"] == {"theta_i": [30.0], "phi_i": [0.0], "theta_o": [0.0, 45.0], "phi_o": [0.0]}
+    assert (inputs["noise"], inputs["exposure"], inputs["seed"], inputs["intensity"]) == ("poisson", 2.0, 0, 3.0)
+    assert inputs["params"] == {"kd": 0.4} and data["units"]["intensity"] == "W/sr"
