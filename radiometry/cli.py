@@ -61,12 +61,12 @@ CAPS = {
     "albedo": {"--samples": (1 << 32, "about 20 minutes of one core at ~3.5 M samples/s")},
     "gonio": {
         "--grid COUNT": (1 << 16, "values on one axis"),
-        "grid rows": (1 << 22, "the product of the four axes; each row holds ~60 float64 working values "
-                               "(about 2 GiB at the cap)"),
+        "grid rows": (1 << 21, "the product of the four axes; ~1 KiB of memory per row (262,144 rows "
+                               "measured at +255 MiB), so ~2 GiB at the cap"),
     },
     "fit": {
-        "--walkers": (4096, "emcee's cost per step grows with the walkers; 2-4x the parameters suffice"),
-        "--steps": (10**6, "chains this long are 10^3 autocorrelation times for any model here"),
+        "--walkers": (4096, "emcee needs at least 2x the parameters; thousands only slow every step"),
+        "--steps": (10**6, "the chain is kept in memory: steps x walkers x parameters float64"),
         "walkers x steps": (10**8, "log-posterior evaluations, each over every row of the table"),
     },
     "run": {"--jobs": (256, "worker processes; more than the cores only adds overhead")},
