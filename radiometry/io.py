@@ -113,8 +113,8 @@ class FolderBusy(RuntimeError):
     exit_status = 4
 
 
-# Folders this process holds: resolved path -> [lock file descriptor, nesting depth].
-_HELD: dict[Path, list] = {}
+# Folders this process holds (resolved paths): an inner lock_folder of one of them is a no-op.
+_HELD: set[Path] = set()
 
 
 @contextlib.contextmanager
@@ -144,11 +144,7 @@ def lock_folder(folder, *, note=None):
     folder.mkdir(parents=True, exist_ok=True)
     key = folder.resolve()
     if key in _HELD:
-        _HELD[key][1] += 1
-        try:
-            yield
-        finally:
-            _HELD[key][1] -= 1
+        yield
         return
     path = key / LOCK_NAME
     while True:
@@ -177,11 +173,11 @@ def lock_folder(folder, *, note=None):
     os.ftruncate(fd, 0)
     os.pwrite(fd, f"pid {os.getpid()} on {socket.gethostname()}, since "
                   f"{time.strftime('%Y-%m-%d %H:%M:%S %Z')}\n".encode(), 0)
-    _HELD[key] = [fd, 1]
+    _HELD.add(key)
     try:
         yield
     finally:
-        del _HELD[key]
+        _HELD.discard(key)
         # Removed while still locked, so no other process can lock this file once we let go.
         with contextlib.suppress(FileNotFoundError):
             os.unlink(path)
