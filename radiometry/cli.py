@@ -440,7 +440,8 @@ def _args_probe(p) -> None:
                    "else along the normal, with a note)")
     p.add_argument("--toward-camera", action="store_true", help="view from the scene camera")
     p.add_argument("--material", help="material name (default: the first)")
-    p.add_argument("--samples", default="65536", metavar="N", help="hemisphere samples (default 65536; 1e6 is accepted)")
+    p.add_argument("--samples", default="65536", metavar="N",
+                   help="hemisphere samples (default 65536; 1e6 is accepted)")
     _estimation(p)
 
 

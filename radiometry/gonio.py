@@ -58,7 +58,8 @@ from .measurements import MeasurementTable
 from .quantities import photon_rate
 from .rays import RayCaster
 
-__all__ = ["GEOMETRIES", "NOISES", "DEFAULT_AXES", "POISSON_MAX_MEAN", "Setup", "Readings", "grid", "simulate", "measure"]
+__all__ = ["GEOMETRIES", "NOISES", "DEFAULT_AXES", "POISSON_MAX_MEAN", "Setup", "Readings", "grid", "simulate",
+           "measure"]
 
 GEOMETRIES = ("patch", "sphere")
 NOISES = ("none", "gaussian", "poisson")
