@@ -58,6 +58,9 @@ class Context:
         Worker processes for independent sweep points.
     figures : list of dict
         Figures saved so far, ``{"file", "caption"}``.
+    jobs_read : bool
+        Whether the experiment has looked at ``jobs``: one that never does
+        runs serially, and the runner says so rather than ignore ``--jobs``.
     """
 
     quick: bool
@@ -65,6 +68,12 @@ class Context:
     out: Path
     jobs: int = 1
     figures: list = field(default_factory=list)
+    jobs_read: bool = field(default=False, compare=False, repr=False)
+
+    def __getattribute__(self, name):
+        if name == "jobs":
+            object.__setattr__(self, "jobs_read", True)
+        return object.__getattribute__(self, name)
 
     def figure(self, fig, name: str, caption: str) -> str:
         """Save a matplotlib figure as ``<name>.png`` and record its caption."""
@@ -119,6 +128,8 @@ def _run_locked(mod, name: str, *, quick: bool, seed: int, out: Path, jobs: int,
     t0 = time.perf_counter()
     results = mod.run(ctx)
     elapsed = time.perf_counter() - t0
+    if jobs > 1 and not ctx.jobs_read:
+        log(f"note: '{name}' runs in one process; --jobs {jobs} was not used")
     record = {
         "name": name,
         "description": mod.DESCRIPTION,

@@ -122,3 +122,4 @@ def test_two_writers_of_one_file_leave_one_whole_file_and_no_temporary(tmp_path)
     data = target.read_bytes()
     assert data in (b"a" * (1 << 20), b"b" * (1 << 20))
     assert sorted(p.name for p in tmp_path.iterdir()) == ["image.npy"]
+
