@@ -168,3 +168,10 @@ def test_gonio_json_records_the_instrument(scenes, capsys):
     assert inputs["grid"] == {"theta_i": [30.0], "phi_i": [0.0], "theta_o": [0.0, 45.0], "phi_o": [0.0]}
     assert (inputs["noise"], inputs["exposure"], inputs["seed"], inputs["intensity"]) == ("poisson", 2.0, 0, 3.0)
     assert inputs["params"] == {"kd": 0.4} and data["units"]["intensity"] == "W/sr"
+
+
+def test_check_json_records_its_inputs_and_exit_status(capsys):
+    code, out, _ = _run(capsys, "check", "mirror", "--param", "ks=0.9", "--seed", "4", "--json")
+    data = json.loads(out)
+    assert code == 0 and data["exit_status"] == 0
+    assert data["inputs"] == {"model": "mirror", "params": {"ks": 0.9}, "seed": 4, "preset": "quick", "figures": None}
