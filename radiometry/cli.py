@@ -260,7 +260,8 @@ def _check_writable(path, what: str, *, folder: bool = False) -> None:
 
 def _with_notes(args, data: dict) -> dict:
     """``data`` with the command's notes added to (or after) its own."""
-    return {**data, "notes": list(data.get("notes", [])) + list(args.notes)}
+    # A library note can arrive twice: in its result and as the warning the CLI turned into a note.
+    return {**data, "notes": list(dict.fromkeys([*data.get("notes", []), *args.notes]))}
 
 
 def _dump_json(data: dict) -> None:
@@ -363,12 +364,12 @@ def _cmd_render(args) -> int:
 
 
 def _cmd_probe(args) -> int:
-    from .probe import probe
+    from .probe import DEFAULT_SAMPLES, probe
     from .scene import load_scene
 
     if args.wo is not None and args.toward_camera:
         raise UsageError("--wo and --toward-camera contradict each other: give one")
-    samples = _parse_count(args.samples, "--samples", 1, "probe")
+    samples = None if args.samples is None else _parse_count(args.samples, "--samples", 1, "probe")
     at = parse_vector(args.at, "--at")
     normal = parse_vector(args.normal, "--normal")
     scene = load_scene(args.scene)
@@ -391,13 +392,11 @@ def _cmd_probe(args) -> int:
                   sampler=settings.sampler if args.sampler is None else args.sampler,
                   seed=settings.seed if args.seed is None else args.seed)
     result = probe(scene, at, normal, **kwargs)
-    if result["samples"] != samples:
-        _note(args, f"the estimate is exact with {result['samples']} sample ({result['estimator']['reason']}): "
-                    f"--samples {samples}, --sampler and --seed are not used")
     if args.json:
         result["inputs"] = {"scene": args.scene, "at": at, "normal": normal, "wo": wo, "wo_from": wo_from,
                             "material": args.material or (names[0] if names else None),
-                            **{k: kwargs[k] for k in ("samples", "estimator", "sampler", "seed")}}
+                            "samples": DEFAULT_SAMPLES if samples is None else samples,
+                            **{k: kwargs[k] for k in ("estimator", "sampler", "seed")}}
         result["units"] = {"radiance": "W/(m^2 sr)", "irradiance": "W/m^2", "at": "world units"}
         _print_json(args, result)
     else:
@@ -442,8 +441,8 @@ def _args_probe(p) -> None:
                    "else along the normal, with a note)")
     p.add_argument("--toward-camera", action="store_true", help="view from the scene camera")
     p.add_argument("--material", help="material name (default: the first)")
-    p.add_argument("--samples", default="65536", metavar="N",
-                   help="hemisphere samples (default 65536; 1e6 is accepted)")
+    p.add_argument("--samples", metavar="N", help="hemisphere samples (default 65536; 1e6 is accepted; "
+                   "an exact estimate takes 1, with a note)")
     _estimation(p)
 
 
@@ -547,7 +546,7 @@ def _cmd_gonio(args) -> int:
 def _cmd_fit(args) -> int:
     from pathlib import Path
 
-    from .fit import FitModel, fit
+    from .fit import FitModel, MisspecificationWarning, fit
     from .io import lock_folder, write_json
     from .measurements import read_csv
 
@@ -558,13 +557,21 @@ def _cmd_fit(args) -> int:
     _cap("fit", "walkers x steps", args.walkers * args.steps)
     _check_writable(args.out, "--out", folder=True)
     table = read_csv(args.data)
-    _cap("fit", "walkers x rows", args.walkers * len(table),
-         f": {args.walkers} walkers x {len(table):,} rows would need ~{720 * args.walkers * len(table) / 1e9:.0f} GB; "
-         "fit fewer rows or walkers")
+    cells = args.walkers * len(table)
+    _cap("fit", "walkers x rows", cells, f": {args.walkers} walkers x {len(table):,} rows would need "
+                                         f"~{720 * cells / 1e9:.0f} GB; fit fewer rows or walkers")
     model = FitModel(args.model, fit=names, fixed=parse_params(args.fix, "--fix"))
     out = Path(args.out)
     with lock_folder(out):
-        result = fit(table, model, walkers=args.walkers, steps=args.steps, seed=args.seed, progress=args.progress)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", MisspecificationWarning)  # printed below as one line
+            result = fit(table, model, walkers=args.walkers, steps=args.steps, seed=args.seed,
+                         progress=args.progress)
+        gof = result.goodness_of_fit
+        for note in model.held_notes() + model.notes + ([gof["note"]] if gof["note"] else []):
+            _note(args, note)
+        if gof["misspecified"]:
+            print(f"radiometry fit: warning: {gof['warning']}", file=sys.stderr)
         summary = result.to_dict()
         summary["data"] = str(args.data)
         summary = _with_notes(args, summary)
@@ -581,6 +588,8 @@ def _cmd_fit(args) -> int:
         print(f"{result.likelihood} likelihood, {c['n_data']} rows: WAIC {c['waic']:.2f} ± {c['waic_se']:.2f}, "
               f"BIC {c['bic']:.2f}; acceptance {d['acceptance_mean']:.2f}, chain {d['chain_over_tau']:.0f} τ"
               f"{'' if d['converged'] else ' (NOT converged)'}")
+        print(f"goodness of fit: chi2/dof {gof['chi2_per_dof']:.3g} over {gof['dof']} dof at the optimum, "
+              f"posterior predictive p {gof['ppc_p_value']:.3g}{' (MISSPECIFIED)' if gof['misspecified'] else ''}")
         print(f"wrote {out / 'fit.json'}, {out / 'corner.png'}, {out / 'predictive.png'}")
     return 0
 
@@ -809,8 +818,12 @@ def _verb_of(argv) -> str:
 def main(argv=None) -> int:
     """Entry point of the ``radiometry`` console script."""
     from .allocator import retain_freed_memory
+    from .cpu_dispatch import pin_numeric_dispatch
 
     retain_freed_memory()  # renders reuse their temporaries' pages (see radiometry.allocator)
+    # Same seed, same bits on other CPUs (see radiometry.cpu_dispatch); a no-op when a caller of main()
+    # imported numpy first, as the console script never does.
+    pin_numeric_dispatch()
     argv = sys.argv[1:] if argv is None else list(argv)
     try:
         parser = build_parser(_verb_of(argv))  # a verb's options import its registries: Ctrl-C here is common

@@ -120,8 +120,9 @@ def test_probe_exact_strategy_says_samples_are_unused(scenes, capsys):
                           "--samples", "4096", "--json")
     data = json.loads(out)
     assert code == 0 and data["samples"] == 1
-    assert data["notes"] == [f"the estimate is exact with 1 sample ({data['estimator']['reason']}): "
-                             "--samples 4096, --sampler and --seed are not used"]
+    # The library's note, once: it is both in probe's result and the warning the CLI shows.
+    note = f"samples: 1, not 4096: the estimate is exact ({data['estimator']['reason']}), one sample is the answer"
+    assert data["notes"] == [note] and err == f"radiometry probe: note: {note}\n"
 
 
 def test_a_library_warning_is_a_one_line_note_in_the_json(scenes, capsys):
