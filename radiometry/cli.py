@@ -68,8 +68,6 @@ CAPS = {
         "--walkers": (4096, "emcee needs at least 2x the parameters; thousands only slow every step"),
         "--steps": (10**6, "the chain is kept in memory: steps x walkers x parameters float64"),
         "walkers x steps": (10**8, "log-posterior evaluations, each over every row of the table"),
-        "walkers x rows": (1 << 22, "the vectorized log-posterior holds ~720 bytes per walker and row "
-                                    "(measured: 32 walkers x 100,000 rows peaked at 2.6 GB), ~3 GB at the cap"),
     },
     "run": {"--jobs": (256, "worker processes; more than the cores only adds overhead")},
     "report": {"--jobs": (256, "worker processes; more than the cores only adds overhead")},
@@ -116,11 +114,11 @@ class _Parser(argparse.ArgumentParser):
         self.register("action", "store_true", _StoreTrueOnce)
 
 
-def _cap(verb: str, option: str, value: int, then: str = "") -> int:
-    """``value`` if within ``CAPS[verb][option]``, else a UsageError naming the cap, why, and ``then``."""
+def _cap(verb: str, option: str, value: int) -> int:
+    """``value`` if within ``CAPS[verb][option]``, else a UsageError naming the cap and why."""
     limit, why = CAPS[verb][option]
     if value > limit:
-        raise UsageError(f"{option} = {value:,} exceeds the cap of {limit:,} for `radiometry {verb}` ({why}){then}")
+        raise UsageError(f"{option} = {value:,} exceeds the cap of {limit:,} for `radiometry {verb}` ({why})")
     return value
 
 
@@ -557,9 +555,6 @@ def _cmd_fit(args) -> int:
     _cap("fit", "walkers x steps", args.walkers * args.steps)
     _check_writable(args.out, "--out", folder=True)
     table = read_csv(args.data)
-    cells = args.walkers * len(table)
-    _cap("fit", "walkers x rows", cells, f": {args.walkers} walkers x {len(table):,} rows would need "
-                                         f"~{720 * cells / 1e9:.0f} GB; fit fewer rows or walkers")
     model = FitModel(args.model, fit=names, fixed=parse_params(args.fix, "--fix"))
     out = Path(args.out)
     with lock_folder(out):

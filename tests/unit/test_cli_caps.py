@@ -69,19 +69,6 @@ def test_a_count_past_its_cap_is_an_argument_error(argv, flag, capsys):
     assert f"argument {flag}: must be an integer in [1, {limit:,}] ({why})" in err
 
 
-def test_fit_refuses_more_walkers_x_rows_than_memory_allows(tmp_path, capsys):
-    limit, _ = cli.CAPS["fit"]["walkers x rows"]
-    rows = limit // 32 + 1
-    lines = ["theta_o,phi_o,theta_i,phi_i,f_r"] + [f"{k % 80},0,30,0,0.25" for k in range(rows)]
-    (tmp_path / "big.csv").write_text("\n".join(lines) + "\n")
-    assert cli.main(["fit", str(tmp_path / "big.csv"), "--model", "lambert", "--out", str(tmp_path / "o")]) == 2
-    err = capsys.readouterr().err
-    _, tail = _cap_text("fit", "walkers x rows")
-    assert err.startswith(f"radiometry fit: error: walkers x rows = {32 * rows:,} exceeds the cap")
-    assert f"{tail}: 32 walkers x {rows:,} rows would need ~3 GB; fit fewer rows or walkers" in err
-    assert not (tmp_path / "o").exists()
-
-
 def test_one_axis_past_its_cap(capsys):
     limit, _ = cli.CAPS["gonio"]["--grid COUNT"]
     assert cli.main(["gonio", "lambert", "--grid", f"theta_o=0:80:{limit + 1}", "--out", "g.csv"]) == 2
