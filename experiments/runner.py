@@ -4,6 +4,12 @@ An experiment writes into a staging folder ``<out>/.<name>.partial``; only
 when it finishes is the staging folder swapped in for ``<out>/<name>``. An
 interrupted run therefore leaves the previous report intact, and the next
 run finds the stale staging folder and says what was interrupted.
+
+The whole output folder is held with :func:`radiometry.io.lock_folder` while
+a run or a report writes it: a second process is refused with a message
+naming the holder (a staging folder is only ever called interrupted by the
+one process allowed to write there), and a lock left by a killed run is
+taken over with a note.
 """
 
 from __future__ import annotations
@@ -22,7 +28,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 from radiometry import __version__  # noqa: E402
-from radiometry.io import atomic_path, write_json, write_text  # noqa: E402
+from radiometry.io import atomic_path, lock_folder, write_json, write_text  # noqa: E402
 
 from . import MODULES, load, names  # noqa: E402
 from .reproducibility import bound_for  # noqa: E402
@@ -53,6 +59,9 @@ class Context:
         Worker processes for independent sweep points.
     figures : list of dict
         Figures saved so far, ``{"file", "caption"}``.
+    jobs_read : bool
+        Whether the experiment has looked at ``jobs``: one that never does
+        runs serially, and the runner says so rather than ignore ``--jobs``.
     """
 
     quick: bool
@@ -60,6 +69,12 @@ class Context:
     out: Path
     jobs: int = 1
     figures: list = field(default_factory=list)
+    jobs_read: bool = field(default=False, compare=False, repr=False)
+
+    def __getattribute__(self, name):
+        if name == "jobs":
+            object.__setattr__(self, "jobs_read", True)
+        return object.__getattribute__(self, name)
 
     def figure(self, fig, name: str, caption: str) -> str:
         """Save a matplotlib figure as ``<name>.png`` and record its caption."""
@@ -89,13 +104,22 @@ def run_experiment(name: str, *, quick: bool, seed: int, out, jobs: int = 1, log
     """Run one experiment and swap its finished folder into ``out/<name>``.
 
     Returns the results dict written to ``results.json``.
+
+    Raises
+    ------
+    radiometry.io.FolderBusy
+        When another process is writing ``out``.
     """
     mods = {load(m).NAME: load(m) for m in MODULES}
     if name not in mods:
         raise ValueError(f"unknown experiment {name!r}; allowed: {', '.join(mods)}")
-    mod = mods[name]
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    with lock_folder(out, note=log):
+        return _run_locked(mods[name], name, quick=quick, seed=seed, out=out, jobs=jobs, log=log)
+
+
+def _run_locked(mod, name: str, *, quick: bool, seed: int, out: Path, jobs: int, log) -> dict:
+    """:func:`run_experiment` once ``out`` is held by this process."""
     notice = _stale_notice(out, name)
     if notice:
         log(notice)
@@ -105,6 +129,8 @@ def run_experiment(name: str, *, quick: bool, seed: int, out, jobs: int = 1, log
     t0 = time.perf_counter()
     results = mod.run(ctx)
     elapsed = time.perf_counter() - t0
+    if jobs > 1 and not ctx.jobs_read:
+        log(f"note: '{name}' runs in one process; --jobs {jobs} was not used")
     record = {
         "name": name,
         "description": mod.DESCRIPTION,
@@ -147,10 +173,11 @@ def run_report(*, quick: bool, seed: int, out, jobs: int = 1, only=None, log=pri
     unknown = sorted(set(only or ()) - set(names()))
     if unknown:
         raise ValueError(f"unknown experiment(s) {', '.join(map(repr, unknown))}; allowed: {', '.join(names())}")
-    for name in names():
-        if not only or name in only:
-            run_experiment(name, quick=quick, seed=seed, out=out, jobs=jobs, log=log)
-    return write_index(out)
+    with lock_folder(out, note=log):
+        for name in names():
+            if not only or name in only:
+                run_experiment(name, quick=quick, seed=seed, out=out, jobs=jobs, log=log)
+        return write_index(out)
 
 
 def write_index(out) -> Path:

@@ -1114,7 +1114,7 @@ def _build_envmap(table: dict, at: KeyPath) -> Light:
         path = Path(text) if Path(text).is_absolute() else at.base_dir / text
         if path.suffix.lower() not in ENVMAP_SUFFIXES:
             raise (at / "file").error(f"{text!r} is not an image; allowed suffixes: {', '.join(ENVMAP_SUFFIXES)}")
-        if not path.is_file():
+        if not path.exists() and not path.is_symlink():  # load_image names a link loop, a folder, a FIFO
             raise (at / "file").error(f"file {text!r} does not exist (looked for {path})")
         with errors_at(at / "file"):
             return _lights.EnvMapLight.from_file(path, scale=scale, **common)

@@ -18,34 +18,14 @@ import sys
 from pathlib import Path
 
 import pytest
+from cli_scenes import small_scene
 
 from radiometry import cli
 
 ROOT = Path(__file__).resolve().parents[2]
 ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
 
-SCENE = """\
-[camera]
-position = [0, 0, 4]
-look_at = [0, 0, 0]
-width = 8
-height = 6
-
-[materials.white]
-brdf = "lambert"
-
-[[objects]]
-mesh = "sphere"
-subdivisions = 1
-material = "white"
-
-[[lights]]
-type = "point"
-position = [1, 1, 3]
-
-[render]
-spp = 1
-"""
+SCENE = small_scene()
 NO_CAMERA = """\
 [materials.white]
 brdf = "lambert"
@@ -290,8 +270,8 @@ def _patched(monkeypatch, exc):
 
     real = cli.build_parser
 
-    def parser():
-        p = real()
+    def parser(*only):
+        p = real(*only)
         sub = next(a for a in p._actions if isinstance(a, argparse._SubParsersAction))
         sub.choices["list"].set_defaults(func=boom)
         return p
@@ -318,7 +298,7 @@ def test_any_exception_is_one_line_and_debug_shows_it(monkeypatch, capsys, exc, 
 
 def test_interrupt_while_the_parser_imports_the_library(monkeypatch, capsys):
     # Ctrl-C in the first second (build_parser imports most of the library) was a traceback.
-    def interrupted():
+    def interrupted(*only):
         raise KeyboardInterrupt
 
     monkeypatch.setattr(cli, "build_parser", interrupted)

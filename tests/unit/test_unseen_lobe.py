@@ -214,16 +214,16 @@ def test_cli_albedo_note_on_stderr_and_in_json(capsys):
     assert code == 0
     notes = json.loads(out)["notes"]
     assert len(notes) == 1 and "beckmann" in notes[0] and "brdf estimator" in notes[0]
-    assert f"radiometry albedo: warning: {notes[0]}" in err
+    assert f"radiometry albedo: note: {notes[0]}" in err
 
 
 def test_cli_albedo_default_command_has_no_note(capsys):
     code = main(["albedo", "lambert", "--theta", "30", "--samples", "4096", "--estimator", "cosine", "--json"])
     out, err = capsys.readouterr()
-    assert code == 0 and json.loads(out)["notes"] == [] and "warning" not in err
+    assert code == 0 and json.loads(out)["notes"] == [] and "note:" not in err
     assert main(["albedo", "ggx", "--theta", "30", "--samples", "4096", "--json"]) == 0
     out, err = capsys.readouterr()
-    assert json.loads(out)["notes"] == [] and "warning" not in err
+    assert json.loads(out)["notes"] == [] and "note:" not in err
 
 
 def test_hemispherical_albedo_lobe_hits_and_warning():
@@ -248,9 +248,10 @@ def test_cli_probe_note_in_json(capsys, tmp_path):
     path.write_text('[materials.shiny]\nbrdf = "ggx"\nalpha_x = 1e-3\nalpha_y = 1e-3\n\n'
                     '[[lights]]\ntype = "sky"\nsky = 1.0\nground = 0.2\n')
     argv = ["probe", str(path), "--at", "0,0,0", "--normal", "0,0,1", "--samples", "4096", "--json"]
-    with pytest.warns(SceneWarning, match="in the lobe"):
-        assert main(argv + ["--estimator", "uniform"]) == 0
-    notes = _lobe_notes(json.loads(capsys.readouterr().out)["notes"])
+    assert main(argv + ["--estimator", "uniform"]) == 0
+    out, err = capsys.readouterr()
+    notes = _lobe_notes(json.loads(out)["notes"])
     assert len(notes) == 1 and "'shiny'" in notes[0] and "brdf estimator" in notes[0]
+    assert f"radiometry probe: note: {notes[0]}" in err
     assert main(argv + ["--estimator", "brdf"]) == 0
     assert _lobe_notes(json.loads(capsys.readouterr().out)["notes"]) == []
