@@ -58,6 +58,7 @@ from .brdfs import BRDF, MODELS, make_brdf
 from .frames import _dot3, dot, normalize
 from .jit import kernel
 from .lights import AmbientLight, DirectionalLight, Heuristic, InverseSquare, Light, PointLight
+from .meshfiles import MESH_SUFFIXES, MeshData, MeshFileError, read_mesh, read_regular_file
 from .samplers import KINDS as SAMPLERS
 from .validation import as_color, as_directions, as_vectors, check_range, describe
 
@@ -79,6 +80,7 @@ __all__ = [
     "ESTIMATORS",
     "SAMPLERS",
     "MAX_PIXELS",
+    "MAX_SCENE_BYTES",
     "MAX_MAGNITUDE",
     "LIGHT_BUILDERS",
     "fields_builder",
@@ -100,8 +102,8 @@ SHADING_MODES = ("flat", "gouraud", "phong", "exact")
 ESTIMATORS = ("uniform", "cosine", "brdf", "light", "mis", "auto")
 #: Largest ``width * height`` of a camera (2^26, a 8192 x 8192 image).
 MAX_PIXELS = 2**26
-#: File suffixes read as meshes by trimesh (case-insensitive).
-MESH_SUFFIXES = (".obj", ".ply", ".stl", ".glb", ".off")
+#: Largest scene (TOML) file read, in bytes (16 MiB; meshes are separate files).
+MAX_SCENE_BYTES = 2**24
 #: Largest magnitude of a number in a scene document. Products of a few such
 #: numbers (transformed coordinates, squared distances, triangle areas) stay
 #: finite in float64, so no overflow can turn a valid scene into inf or NaN.
@@ -1307,41 +1309,23 @@ def _resolve_mesh_file(text: str, at: KeyPath) -> Path:
     return path
 
 
-def _load_mesh_file(path: Path, text: str, at: KeyPath) -> tuple[trimesh.Trimesh, np.ndarray | None]:
-    """The mesh of the file ``path`` (named ``text`` in the scene) and its own
-    vertex normals (None if it has none)."""
-    # trimesh raises whatever its parsers raise on a malformed file (ValueError,
-    # KeyError, IndexError, struct.error, ...): all mean "not a readable mesh".
+def _load_mesh_file(path: Path, text: str, at: KeyPath) -> MeshData:
+    """The arrays of the mesh file ``path`` (named ``text`` in the scene)."""
+    name = _show(text)
     try:
-        loaded = trimesh.load(path, process=False)
-        if isinstance(loaded, trimesh.Scene):
-            # Several geometries (GLB): one mesh with the scene graph's
-            # transforms applied; per-file normals do not survive this.
-            loaded = loaded.to_mesh() if hasattr(loaded, "to_mesh") else loaded.dump(concatenate=True)
-        if isinstance(loaded, trimesh.Trimesh) and path.suffix.lower() == ".stl":
-            # STL stores every triangle on its own; shared corners must be
-            # merged for smooth (Gouraud, Phong) normals to exist.
-            loaded.merge_vertices()
-    except ImportError as exc:  # trimesh guessing the encoding of a non-UTF-8 file needs charset_normalizer
-        raise at.error(f"cannot read mesh file {_show(text)}: it is not UTF-8 text nor a binary format "
-                       "trimesh recognises") from exc
-    except Exception as exc:  # noqa: BLE001 - see above
-        raise at.error(f"cannot read mesh file {_show(text)}: {type(exc).__name__}: {exc}") from exc
-    if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
-        raise at.error(f"mesh file {_show(text)} has no faces (read as a {type(loaded).__name__})")
-    # trimesh keeps normals read from the file in its cache and computes
-    # them otherwise; only the cache tells the two apart.
-    has_normals = "vertex_normals" in getattr(loaded, "_cache", {})
-    # Checked before the object transform multiplies them: inf * 0 would be NaN
-    # and 1e300 * scale an overflow, each with a floating-point warning.
-    vertices = np.asarray(loaded.vertices, dtype=np.float64)
-    if not np.all(np.isfinite(vertices)) or (vertices.size and np.abs(vertices).max() > _MAX_COORD):
-        raise at.error(f"mesh file {_show(text)} has vertex coordinates that are not finite numbers "
-                       f"of magnitude at most {_MAX_COORD:g}")
-    normals = np.asarray(loaded.vertex_normals, dtype=np.float64) if has_normals else None
-    if normals is not None and not np.all(np.isfinite(normals)):
-        raise at.error(f"mesh file {_show(text)} has vertex normals that are not finite")
-    return loaded, normals
+        data = read_mesh(path)
+    except MeshFileError as exc:
+        raise at.error(f"mesh file {name} {exc}" if str(exc).startswith(("is ", "has ", "requires ", "announces ", "ends "))
+                       else f"mesh file {name}: {exc}") from exc
+    except OSError as exc:
+        raise at.error(f"cannot read mesh file {name}: {exc.strerror or exc}") from exc
+    except Exception as exc:  # noqa: BLE001 - trimesh's PLY parser raises whatever its steps raise
+        raise at.error(f"cannot read mesh file {name}: {type(exc).__name__}: {exc}") from exc
+    # Checked before the object transform multiplies them: 1e300 * scale would
+    # overflow, with a floating-point warning.
+    if np.abs(data.vertices).max() > _MAX_COORD:
+        raise at.error(f"mesh file {name} has vertex coordinates of magnitude above {_MAX_COORD:g}")
+    return data
 
 
 _OBJECT_KEYS = ("name", "translate", "scale", "rotate", "flip_normals")
@@ -1369,18 +1353,21 @@ def _parse_object(value, at: KeyPath, material_names: Sequence[str]) -> SceneObj
     rotate = read_vector(table["rotate"], at / "rotate") if "rotate" in table else np.zeros(3)
     flip = read_bool(table["flip_normals"], at / "flip_normals") if "flip_normals" in table else False
 
+    label = f"{at.source}: {at}" + (f" ({name!r})" if "name" in table else "")
     if builtin:
         mesh = _builtin(kind, {k: table[k] for k in params if k in table}, at)
         metadata = mesh.metadata
-        normals = metadata.get("normals")
+        normals, uvs = metadata.get("normals"), getattr(mesh.visual, "uv", None)
+        vertices, faces = mesh.vertices, mesh.faces
     else:
-        mesh, normals = _load_mesh_file(path, kind, at / "mesh")
-        metadata = {}
+        data = _load_mesh_file(path, kind, at / "mesh")
+        for note in data.notes:
+            warnings.warn(f"{label}: mesh file {_show(kind)}: {note}", SceneWarning, stacklevel=4)
+        metadata, normals, uvs, vertices, faces = {}, data.normals, data.uvs, data.vertices, data.faces
     linear = _euler_matrix(rotate) * scale  # R @ diag(scale)
-    vertices = np.asarray(mesh.vertices, dtype=np.float64) @ linear.T + translate
-    faces = np.asarray(mesh.faces)
-    uv = getattr(mesh.visual, "uv", None)
-    uvs = np.asarray(uv, dtype=np.float64) if uv is not None and len(uv) == len(vertices) else None
+    vertices = np.asarray(vertices, dtype=np.float64) @ linear.T + translate
+    faces = np.asarray(faces)
+    uvs = None if uvs is None else np.asarray(uvs, dtype=np.float64)
     tangents = metadata["tangents"] @ linear.T if "tangents" in metadata else None
     if normals is not None:
         normals = _prescaled(normals) @ np.linalg.inv(linear)  # n' = (R S)^-T n, as rows
@@ -1395,7 +1382,6 @@ def _parse_object(value, at: KeyPath, material_names: Sequence[str]) -> SceneObj
     if flip:
         faces = faces[:, ::-1]
         normals = None if normals is None else -normals
-    label = f"{at.source}: {at}" + (f" ({name!r})" if "name" in table else "")
     with errors_at(at / "mesh"):
         return SceneObject.from_arrays(
             name, material_names.index(material_name), vertices, faces,
@@ -1507,13 +1493,16 @@ def load_scene(path) -> Scene:
     Raises
     ------
     SceneError
-        If the file cannot be read, is not valid UTF-8 TOML (the message
+        If the file cannot be read, is not a regular file of at most
+        :data:`MAX_SCENE_BYTES` bytes, is not valid UTF-8 TOML (the message
         gives the line and column) or describes an invalid scene.
     """
     path = Path(path)
     label = str(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        text = read_regular_file(path, MAX_SCENE_BYTES).decode("utf-8")
+    except MeshFileError as exc:  # a FIFO or device would block or never end; a huge file is no scene
+        raise SceneError(f"{label}: cannot read the scene file: it {exc}") from exc
     except (OSError, UnicodeDecodeError, ValueError) as exc:
         raise SceneError(f"{label}: cannot read the scene file: {exc}") from exc
     try:

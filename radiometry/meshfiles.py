@@ -1,0 +1,737 @@
+"""Mesh files -> the arrays shading needs: positions, triangles, normals, UVs.
+
+:func:`read_mesh` reads an OBJ, PLY, STL, OFF, glTF or GLB file and returns a
+:class:`MeshData`; nothing else is read. Materials, textures, colours and
+every other side file a format can name are never opened (the scene's
+``[materials]`` give the reflectance); the only other files opened are a
+glTF's external buffers, and only as regular files in the glTF's folder.
+
+Every file is opened with :func:`read_regular_file`: the descriptor itself
+must be a regular file (not a FIFO, device or socket, whatever links lead to
+it) of bounded size, so that a read can neither block nor run without end.
+
+The readers are strict. Anything they cannot represent exactly is a
+:class:`MeshFileError` (face index 0 in an OBJ, indices out of range, faces
+of fewer than 3 corners, non-finite coordinates, corners that mix having and
+not having normals or UVs, free-form geometry, glTF extensions a file
+requires); anything a file holds that shading does not use (materials,
+colours, lines and points, further UV sets, glTF tangents, skins, morph
+targets, smoothing groups, STL facet normals that disagree with the winding)
+is listed in :attr:`MeshData.notes`, for the caller to show. OBJ and OFF
+errors name the line. Interrupts are never caught.
+
+Conventions shared by every format, so that one mesh saved in several
+formats reads as the same arrays:
+
+* A vertex is one distinct (position, UV, normal) corner: OBJ corners that
+  share a position but not a UV are separate vertices, as glTF and PLY store
+  them.
+* UVs have their origin at the lower left (OBJ, PLY); glTF's ``v`` (origin
+  upper left) is read as ``1 - v``.
+* Polygons are split into a fan ``(0, i, i + 1)``.
+"""
+
+from __future__ import annotations
+
+import base64
+import io
+import json
+import os
+import re
+import stat
+import struct
+import urllib.parse
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["MeshData", "MeshFileError", "read_mesh", "read_regular_file", "MESH_SUFFIXES", "MAX_MESH_BYTES"]
+
+#: Largest mesh file (or glTF buffer) read, in bytes (1 GiB).
+MAX_MESH_BYTES = 2**30
+
+
+class MeshFileError(ValueError):
+    """A mesh file that cannot be read as it is; the message names the line where it has lines."""
+
+
+@dataclass(frozen=True)
+class MeshData:
+    """What a mesh file gives shading.
+
+    Attributes
+    ----------
+    vertices : (V, 3) float64
+        Positions, in the file's units (glTF node transforms applied).
+    faces : (F, 3) int64
+        Vertex indices of the triangles, F >= 1, every index in [0, V).
+    normals : (V, 3) float64 or None
+        The file's vertex normals (any length), None when it has none.
+    uvs : (V, 2) float64 or None
+        Texture coordinates, origin at the lower left; None when it has none.
+    notes : tuple of str
+        What the file holds that shading does not use, one sentence each.
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    normals: np.ndarray | None
+    uvs: np.ndarray | None
+    notes: tuple = ()
+
+
+def read_regular_file(path: Path, limit: int) -> bytes:
+    """The bytes of ``path``, a regular file of at most ``limit`` bytes.
+
+    The file is opened without blocking and checked through its descriptor,
+    so a FIFO, a device or a link to one is refused before anything is read.
+
+    Raises
+    ------
+    OSError
+        If it cannot be opened.
+    MeshFileError
+        If it is not a regular file, or is larger than ``limit``.
+    """
+    fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
+    with os.fdopen(fd, "rb") as handle:
+        info = os.fstat(fd)
+        if not stat.S_ISREG(info.st_mode):
+            raise MeshFileError("is not a regular file (a FIFO, device or socket cannot be read as one)")
+        if info.st_size > limit:
+            raise MeshFileError(f"is {info.st_size} bytes, more than the {limit}-byte limit")
+        data = handle.read(limit + 1)
+    if len(data) > limit:  # grew while being read
+        raise MeshFileError(f"is more than the {limit}-byte limit")
+    return data
+
+
+def _finite_rows(values: np.ndarray, what: str, lines=None) -> None:
+    """Raise naming the first row (and its line) with a non-finite number."""
+    bad = ~np.all(np.isfinite(values), axis=1)
+    if bad.any():
+        i = int(np.argmax(bad))
+        where = f"line {lines[i]}: " if lines is not None else ""
+        raise MeshFileError(f"{where}{what} {i} is not finite: {values[i].tolist()}")
+
+
+def _fan(polygon: list) -> list:
+    """Triangles ``(0, i, i + 1)`` of a polygon's corner list."""
+    return [(polygon[0], polygon[i], polygon[i + 1]) for i in range(1, len(polygon) - 1)]
+
+
+def _corner_vertices(corners: np.ndarray, positions, uvs, normals):
+    """Unique (position, UV, normal) index triples -> vertex arrays and faces.
+
+    ``corners`` is ``(F, 3, 3)`` (face, corner, which index; -1 = absent).
+    Triples are sorted, so a file whose three indices agree keeps its
+    position order.
+    """
+    triples, inverse = np.unique(corners.reshape(-1, 3), axis=0, return_inverse=True)
+    faces = inverse.reshape(-1, 3).astype(np.int64)
+    vertices = positions[triples[:, 0]]
+    uv = uvs[triples[:, 1]] if triples[0, 1] >= 0 else None
+    normal = normals[triples[:, 2]] if triples[0, 2] >= 0 else None
+    return vertices, faces, normal, uv
+
+
+# --------------------------------------------------------------------------
+# OBJ
+
+# Statements that describe appearance or grouping, not geometry.
+_OBJ_IGNORED = {
+    "mtllib": "its material libraries ({}) are not read: the scene's [materials] give the reflectance",
+    "usemtl": "its material assignments are not used: the scene gives the object one material",
+    "usemap": "its texture maps are not used",
+    "maplib": "its texture map libraries are not read",
+}
+_OBJ_SILENT = {"o", "g", "lod", "bevel", "c_interp", "d_interp", "shadow_obj", "trace_obj", "mg"}
+_OBJ_FREEFORM = {"vp", "cstype", "deg", "bmat", "step", "curv", "curv2", "surf", "parm", "trim", "hole",
+                 "scrv", "sp", "end", "con"}
+
+
+# Python's float() and int() also take other scripts' digits and underscores; files hold ASCII numbers.
+# nan and inf are let through here so that the finiteness check names them.
+_FLOAT = re.compile(r"[+-]?(?:(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?|nan|inf|infinity)", re.IGNORECASE | re.ASCII)
+_INT = re.compile(r"[+-]?\d+", re.ASCII)
+
+
+def _numbers(tokens: list, line: int, keyword: str, counts: tuple) -> list:
+    if len(tokens) not in counts:
+        allowed = " or ".join(str(c) for c in counts)
+        raise MeshFileError(f"line {line}: '{keyword}' needs {allowed} numbers, got {len(tokens)}")
+    if not all(_FLOAT.fullmatch(t) for t in tokens):
+        raise MeshFileError(f"line {line}: '{keyword}' needs numbers, got {' '.join(tokens)!r}")
+    return [float(t) for t in tokens]
+
+
+def _integers(tokens: list, line: int, what: str) -> list:
+    if not all(_INT.fullmatch(t) for t in tokens):
+        raise MeshFileError(f"line {line}: {what} must be integers, got {' '.join(tokens)!r}")
+    return [int(t) for t in tokens]
+
+
+def _obj_index(token: str, count: int, line: int, what: str, total: int | None = None) -> int:
+    """A 1-based (or negative, relative) OBJ index -> 0-based."""
+    (index,) = _integers([token], line, f"{what} index")
+    if index == 0:
+        raise MeshFileError(f"line {line}: {what} index 0 is invalid (OBJ indices start at 1; "
+                            "negative ones count back from the last one defined)")
+    if index < 0:
+        if -index > count:
+            raise MeshFileError(f"line {line}: {what} index {index} reaches before the first one "
+                                f"({count} defined so far)")
+        return count + index
+    return index - 1
+
+
+def _read_obj(data: bytes) -> MeshData:
+    text = data.decode("utf-8", errors="surrogateescape")
+    positions, position_lines, texcoords, texcoord_lines, normals, normal_lines = [], [], [], [], [], []
+    corners, corner_lines = [], []  # per triangle: 3 x (v, vt, vn); the line of each triangle
+    layout = None  # (has vt, has vn) of the first face: every corner must match it
+    notes, counts = [], {"l": 0, "p": 0, "s": 0, "extra": 0, "w": 0}
+    mtllibs = []
+    pending = ""
+    for number, raw in enumerate(text.splitlines(), start=1):
+        raw = pending + raw.split("#", 1)[0]
+        if raw.endswith("\\"):  # a continued line joins the next
+            pending = raw[:-1] + " "
+            continue
+        pending = ""
+        tokens = raw.split()
+        if not tokens:
+            continue
+        keyword, args = tokens[0], tokens[1:]
+        if keyword == "v":
+            xyz = _numbers(args, number, keyword, (3, 4, 6, 7))
+            counts["extra"] += len(xyz) > 3
+            positions.append(xyz[:3])
+            position_lines.append(number)
+        elif keyword == "vt":
+            uvw = _numbers(args, number, keyword, (1, 2, 3))
+            counts["w"] += len(uvw) == 3 and uvw[2] != 0.0
+            texcoords.append((uvw + [0.0])[:2])
+            texcoord_lines.append(number)
+        elif keyword == "vn":
+            normals.append(_numbers(args, number, keyword, (3,)))
+            normal_lines.append(number)
+        elif keyword == "f":
+            if len(args) < 3:
+                raise MeshFileError(f"line {number}: a face needs at least 3 corners, got {len(args)}")
+            polygon = []
+            for corner in args:
+                parts = corner.split("/")
+                if len(parts) > 3 or parts[0] == "":
+                    raise MeshFileError(f"line {number}: malformed face corner {corner!r} "
+                                        "(allowed: v, v/vt, v//vn, v/vt/vn)")
+                parts += [""] * (3 - len(parts))
+                shape = (parts[1] != "", parts[2] != "")
+                if layout is None:
+                    layout = shape
+                elif shape != layout:
+                    have = lambda s: "/".join(n for n, h in zip(("vt", "vn"), s) if h) or "neither vt nor vn"  # noqa: E731
+                    raise MeshFileError(f"line {number}: corner {corner!r} has {have(shape)} but earlier "
+                                        f"corners have {have(layout)}; every corner must give the same")
+                polygon.append((
+                    _obj_index(parts[0], len(positions), number, "vertex"),
+                    _obj_index(parts[1], len(texcoords), number, "texture coordinate") if shape[0] else -1,
+                    _obj_index(parts[2], len(normals), number, "normal") if shape[1] else -1,
+                ))
+            for triangle in _fan(polygon):
+                corners.append(triangle)
+                corner_lines.append(number)
+        elif keyword in ("l", "p", "s"):
+            counts[keyword] += 1
+        elif keyword in _OBJ_IGNORED:
+            if keyword == "mtllib":
+                mtllibs.append(" ".join(args))
+            elif _OBJ_IGNORED[keyword] not in notes:
+                notes.append(_OBJ_IGNORED[keyword])
+        elif keyword in _OBJ_SILENT:
+            pass
+        elif keyword in _OBJ_FREEFORM:
+            raise MeshFileError(f"line {number}: free-form geometry ('{keyword}') is not supported; "
+                                "only polygonal faces ('f') are")
+        else:
+            raise MeshFileError(f"line {number}: unknown statement {keyword!r}")
+    if not corners:
+        raise MeshFileError("has no faces ('f' statements)")
+    corners = np.asarray(corners, dtype=np.int64)
+    for k, (what, table, lines) in enumerate((("vertex", positions, position_lines),
+                                              ("texture coordinate", texcoords, texcoord_lines),
+                                              ("normal", normals, normal_lines))):
+        used = corners[:, :, k]
+        if k and used[0, 0] < 0:
+            continue
+        beyond = np.any(used >= len(table), axis=1)  # forward references resolved against the whole file
+        if beyond.any():
+            i = int(np.argmax(beyond))
+            raise MeshFileError(f"line {corner_lines[i]}: {what} index {int(used[i].max()) + 1} is beyond "
+                                f"the {len(table)} {what}s in the file")
+        values = np.asarray(table, dtype=np.float64).reshape(-1, 3 if k != 1 else 2)
+        _finite_rows(values, what, lines)
+    if mtllibs:
+        notes.insert(0, _OBJ_IGNORED["mtllib"].format(", ".join(repr(m) for m in mtllibs)))
+    if counts["l"] or counts["p"]:
+        notes.append(f"its {counts['l']} line and {counts['p']} point statements are ignored (only faces are rendered)")
+    if counts["s"] and layout and not layout[1]:
+        notes.append("its smoothing groups are ignored: vertex normals are area-weighted over all faces sharing a vertex")
+    if counts["extra"]:
+        notes.append(f"the vertex colours or weights of {counts['extra']} vertices are ignored")
+    if counts["w"]:
+        notes.append(f"the third texture coordinate (w) of {counts['w']} 'vt' statements is ignored")
+    vertices, faces, vn, vt = _corner_vertices(
+        corners, np.asarray(positions, dtype=np.float64).reshape(-1, 3),
+        np.asarray(texcoords, dtype=np.float64).reshape(-1, 2), np.asarray(normals, dtype=np.float64).reshape(-1, 3),
+    )
+    return MeshData(vertices, faces, vn, vt, tuple(notes))
+
+
+# --------------------------------------------------------------------------
+# OFF (Geomview: vertex lines "x y z [nx ny nz] [colour] [s t]" as the header says)
+
+_OFF_HEADER = re.compile(r"(ST)?(C)?(N)?OFF")
+
+def _read_off(data: bytes) -> MeshData:
+    lines = [(n, line.split("#", 1)[0].split())
+             for n, line in enumerate(data.decode("utf-8", errors="surrogateescape").splitlines(), start=1)]
+    lines = [(n, tokens) for n, tokens in lines if tokens]
+    if not lines:
+        raise MeshFileError("is empty")
+    number, tokens = lines[0]
+    header = tokens[0]
+    prefix = _OFF_HEADER.fullmatch(header)
+    if prefix is None or "BINARY" in tokens:
+        raise MeshFileError(f"line {number}: header {header!r} is not one of OFF, NOFF, COFF, STOFF "
+                            "and their combinations (ASCII only)")
+    rest = tokens[1:] or (lines[1][1] if len(lines) > 1 else [])
+    start = 1 if tokens[1:] else 2
+    if len(rest) < 2:
+        raise MeshFileError(f"line {lines[start - 1][0]}: expected the vertex and face counts")
+    n_vertices, n_faces = _integers(rest[:2], lines[start - 1][0], "the vertex and face counts")
+    if n_vertices < 0 or n_faces < 0 or start + n_vertices + n_faces > len(lines):
+        raise MeshFileError(f"announces {n_vertices} vertices and {n_faces} faces, but has "
+                            f"{len(lines) - start} data lines")
+    has_st, has_c, has_n = (bool(g) for g in prefix.groups())
+    width = 3 + 3 * has_n + 2 * has_st
+    rows, row_lines = [], []
+    for number, tokens in lines[start:start + n_vertices]:
+        # Colours (4 numbers, or 3, or 1 index) sit between the normal and the UV.
+        if has_c:
+            tokens = tokens[: 3 + 3 * has_n] + (tokens[len(tokens) - 2:] if has_st else [])
+        rows.append(_numbers(tokens, number, "vertex", (width,)))
+        row_lines.append(number)
+    values = np.asarray(rows, dtype=np.float64).reshape(-1, width)
+    _finite_rows(values, "vertex", row_lines)
+    triangles, extra = [], 0
+    for number, tokens in lines[start + n_vertices:start + n_vertices + n_faces]:
+        k = _integers(tokens[:1], number, "a face's corner count")[0]
+        polygon = _integers(tokens[1:1 + max(k, 0)], number, "face indices")
+        if k < 3 or len(polygon) < k:
+            raise MeshFileError(f"line {number}: a face needs at least 3 corners and as many indices as its count")
+        if min(polygon) < 0 or max(polygon) >= n_vertices:
+            raise MeshFileError(f"line {number}: face index out of range [0, {n_vertices})")
+        extra += len(tokens) > 1 + k
+        triangles.extend(_fan(polygon))
+    if not triangles:
+        raise MeshFileError("has no faces")
+    notes = []
+    if has_c:
+        notes.append("its vertex colours are ignored")
+    if extra:
+        notes.append(f"the colours of {extra} faces are ignored")
+    normals = values[:, 3:6] if has_n else None
+    uvs = values[:, width - 2:] if has_st else None
+    return MeshData(values[:, :3], np.asarray(triangles, dtype=np.int64), normals, uvs, tuple(notes))
+
+
+# --------------------------------------------------------------------------
+# STL
+
+_STL_BINARY = np.dtype([("normal", "<f4", 3), ("corners", "<f4", (3, 3)), ("attributes", "<u2")])
+
+
+def _read_stl(data: bytes) -> MeshData:
+    binary = len(data) >= 84 and len(data) == 84 + 50 * struct.unpack_from("<I", data, 80)[0]
+    if binary:
+        records = np.frombuffer(data, dtype=_STL_BINARY, offset=84)
+        corners = records["corners"].astype(np.float64).reshape(-1, 3)
+        stored = records["normal"].astype(np.float64)
+        lines = None
+    else:
+        corners, stored, lines, loop = [], [], [], []
+        for number, line in enumerate(data.decode("utf-8", errors="surrogateescape").splitlines(), start=1):
+            tokens = line.split()
+            if not tokens:
+                continue
+            key = tokens[0].lower()
+            if key == "facet":
+                if len(tokens) < 2 or tokens[1].lower() != "normal":
+                    raise MeshFileError(f"line {number}: expected 'facet normal nx ny nz'")
+                stored.append(_numbers(tokens[2:], number, "facet normal", (3,)))
+            elif key == "vertex":
+                loop.append(_numbers(tokens[1:], number, "vertex", (3,)))
+                lines.append(number)
+            elif key == "endloop":
+                if len(loop) != 3:
+                    raise MeshFileError(f"line {number}: a facet needs 3 vertices, got {len(loop)}")
+                corners.extend(loop)
+                loop = []
+            elif key not in ("solid", "endsolid", "outer", "endfacet"):
+                raise MeshFileError(f"line {number}: unknown keyword {tokens[0]!r} (not an ASCII or binary STL)")
+        if loop or len(stored) * 3 != len(corners):
+            raise MeshFileError("ends inside a facet")
+        corners = np.asarray(corners, dtype=np.float64).reshape(-1, 3)
+        stored = np.asarray(stored, dtype=np.float64).reshape(-1, 3)
+    if not len(corners):
+        raise MeshFileError("has no facets")
+    _finite_rows(corners, "vertex", lines)
+    # STL stores each triangle on its own; corners at bit-identical positions
+    # are one vertex, so that smooth (Gouraud, Phong) normals exist.
+    vertices, first, inverse = np.unique(corners, axis=0, return_index=True, return_inverse=True)
+    order = np.argsort(first)  # vertices in the order the file first uses them
+    rank = np.empty_like(order)
+    rank[order] = np.arange(len(order))
+    faces = rank[inverse.reshape(-1)].reshape(-1, 3).astype(np.int64)
+    tri = corners.reshape(-1, 3, 3)
+    winding = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    against = int(np.sum(np.einsum("ij,ij->i", np.where(np.isfinite(stored), stored, 0.0), winding) < 0))
+    notes = []
+    if against:
+        notes.append(f"the stored normals of {against} facets point against their vertex winding; "
+                     "the winding gives the orientation")
+    return MeshData(vertices[order], faces, None, None, tuple(notes))
+
+
+# --------------------------------------------------------------------------
+# PLY (parsed by trimesh, without materials; what it returns is checked here)
+
+def _read_ply(data: bytes) -> MeshData:
+    from trimesh.exchange.ply import load_ply
+
+    kwargs = load_ply(io.BytesIO(data), skip_materials=True)
+    if "vertices" not in kwargs or "faces" not in kwargs:
+        raise MeshFileError("has no faces")
+    vertices = np.asarray(kwargs["vertices"], dtype=np.float64)
+    faces = np.asarray(kwargs["faces"])
+    if faces.ndim != 2 or faces.shape[1] != 3 or faces.dtype.kind not in "iu" or not len(faces):
+        raise MeshFileError("has faces that are not lists of vertex indices")
+    if faces.min() < 0 or faces.max() >= len(vertices):
+        raise MeshFileError(f"has face indices outside [0, {len(vertices)})")
+    _finite_rows(vertices, "vertex")
+    normals = kwargs.get("vertex_normals")
+    normals = None if normals is None else np.asarray(normals, dtype=np.float64)
+    if normals is not None:
+        _finite_rows(normals, "normal")
+    uv = getattr(kwargs.get("visual"), "uv", None)
+    uvs = None if uv is None else np.asarray(uv, dtype=np.float64)
+    if uvs is not None:
+        _finite_rows(uvs, "texture coordinate")
+    notes = []
+    if kwargs.get("entities") is not None or "edges" in kwargs:
+        notes.append("its edges are ignored (only faces are rendered)")
+    for key in ("vertex_colors", "face_colors"):
+        if kwargs.get(key) is not None:
+            notes.append(f"its {key.replace('_', ' ').replace('colors', 'colours')} are ignored")
+    return MeshData(np.asarray(kwargs["vertices"], dtype=np.float64), faces.astype(np.int64), normals, uvs,
+                    tuple(notes))
+
+
+# --------------------------------------------------------------------------
+# glTF 2.0 (.gltf with its buffers, or .glb)
+
+_GLTF_COMPONENTS = {5120: "i1", 5121: "u1", 5122: "<i2", 5123: "<u2", 5125: "<u4", 5126: "<f4"}
+_GLTF_WIDTH = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4}
+_GLTF_MODES = {0: "point", 1: "line", 2: "line-loop", 3: "line-strip"}
+
+
+class _Gltf:
+    """One glTF document and its buffers, read on demand."""
+
+    def __init__(self, doc: dict, binary: bytes | None, folder: Path, limit: int) -> None:
+        self.doc, self.binary, self.folder, self.limit = doc, binary, folder, limit
+        self.buffers: dict[int, bytes] = {}
+
+    def _list(self, key: str) -> list:
+        value = self.doc.get(key, [])
+        if not isinstance(value, list):
+            raise MeshFileError(f"glTF '{key}' must be an array")
+        return value
+
+    def item(self, key: str, index) -> dict:
+        items = self._list(key)
+        if not isinstance(index, int) or isinstance(index, bool) or not 0 <= index < len(items):
+            raise MeshFileError(f"glTF {key} index {index!r} is out of range [0, {len(items)})")
+        if not isinstance(items[index], dict):
+            raise MeshFileError(f"glTF {key}[{index}] must be an object")
+        return items[index]
+
+    def buffer(self, index: int) -> bytes:
+        if index not in self.buffers:
+            entry = self.item("buffers", index)
+            uri = entry.get("uri")
+            if uri is None:
+                if index != 0 or self.binary is None:
+                    raise MeshFileError(f"glTF buffers[{index}] has no uri and there is no GLB binary chunk")
+                data = self.binary
+            elif not isinstance(uri, str):
+                raise MeshFileError(f"glTF buffers[{index}].uri must be a string")
+            elif uri.startswith("data:"):
+                head, _, payload = uri.partition(",")
+                if not head.endswith(";base64"):
+                    raise MeshFileError(f"glTF buffers[{index}]: only base64 data URIs are supported")
+                try:
+                    data = base64.b64decode(payload, validate=True)
+                except ValueError:
+                    raise MeshFileError(f"glTF buffers[{index}]: invalid base64 data") from None
+            else:
+                name = Path(urllib.parse.unquote(uri))
+                # Only files beside the glTF: a document must not reach elsewhere on the machine.
+                if name.is_absolute() or ".." in name.parts or "://" in uri:
+                    raise MeshFileError(f"glTF buffers[{index}].uri {uri!r} must name a file in the glTF's folder")
+                try:
+                    data = read_regular_file(self.folder / name, self.limit)
+                except MeshFileError as exc:
+                    raise MeshFileError(f"glTF buffer file {uri!r} {exc}") from None
+                except OSError as exc:
+                    raise MeshFileError(f"cannot read glTF buffer file {uri!r}: {exc.strerror or exc}") from None
+            length = entry.get("byteLength")
+            if not isinstance(length, int) or length > len(data):
+                raise MeshFileError(f"glTF buffers[{index}] holds {len(data)} bytes, not byteLength {length!r}")
+            self.buffers[index] = data[:length]
+        return self.buffers[index]
+
+    def accessor(self, index, what: str, widths: tuple, floats_only: bool = False) -> np.ndarray:
+        """Accessor ``index`` as float64 ``(count, width)`` (normalized integers scaled to [0, 1] or [-1, 1])."""
+        acc = self.item("accessors", index)
+        label = f"glTF accessor {index} ({what})"
+        if "sparse" in acc:
+            raise MeshFileError(f"{label}: sparse accessors are not supported")
+        if "bufferView" not in acc:
+            raise MeshFileError(f"{label} has no bufferView")
+        width = _GLTF_WIDTH.get(acc.get("type"))
+        dtype = _GLTF_COMPONENTS.get(acc.get("componentType"))
+        if width not in widths or dtype is None or (floats_only and dtype != "<f4"):
+            raise MeshFileError(f"{label} has type {acc.get('type')!r} of component {acc.get('componentType')!r}")
+        dtype = np.dtype(dtype)
+        view = self.item("bufferViews", acc["bufferView"])
+        buffer = self.buffer(view.get("buffer"))
+        start = view.get("byteOffset", 0) + acc.get("byteOffset", 0)
+        count = acc.get("count")
+        element = dtype.itemsize * width
+        stride = view.get("byteStride", element)
+        end = start + view.get("byteLength", 0) - acc.get("byteOffset", 0)
+        if (not isinstance(count, int) or count < 0 or not isinstance(stride, int) or stride < element
+                or start < 0 or end > len(buffer) or (count and start + (count - 1) * stride + element > end)):
+            raise MeshFileError(f"{label} lies outside its buffer view")
+        raw = np.ndarray((count, width), dtype=dtype, buffer=buffer, offset=start, strides=(stride, dtype.itemsize))
+        out = raw.astype(np.float64)
+        if dtype.kind in "iu" and acc.get("normalized", False):
+            top = float(np.iinfo(dtype).max)
+            out = np.maximum(out / top, -1.0)
+        return out
+
+    def indices(self, index, n_vertices: int) -> np.ndarray:
+        acc = self.item("accessors", index)
+        if acc.get("componentType") not in (5121, 5123, 5125):
+            raise MeshFileError(f"glTF accessor {index} (indices) must hold unsigned integers")
+        values = self.accessor(index, "indices", (1,)).ravel().astype(np.int64)
+        if len(values) and (values.max() >= n_vertices):
+            raise MeshFileError(f"glTF accessor {index} (indices) has indices outside [0, {n_vertices})")
+        return values
+
+
+def _node_matrix(node: dict, index: int) -> np.ndarray:
+    """The node's local 4 x 4 transform (``matrix``, or translation, rotation, scale)."""
+    try:
+        if "matrix" in node:
+            m = np.asarray(node["matrix"], dtype=np.float64).reshape(4, 4).T  # stored column-major
+        else:
+            t = np.asarray(node.get("translation", [0, 0, 0]), dtype=np.float64).reshape(3)
+            x, y, z, w = np.asarray(node.get("rotation", [0, 0, 0, 1]), dtype=np.float64).reshape(4)
+            s = np.asarray(node.get("scale", [1, 1, 1]), dtype=np.float64).reshape(3)
+            if not np.all(np.isfinite([x, y, z, w])):
+                raise MeshFileError(f"glTF nodes[{index}] has a transform that is not finite")
+            rotation = np.array([
+                [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+            ])
+            m = np.eye(4)
+            m[:3, :3] = rotation * s
+            m[:3, 3] = t
+    except (TypeError, ValueError):
+        raise MeshFileError(f"glTF nodes[{index}] has a malformed transform") from None
+    if not np.all(np.isfinite(m)):
+        raise MeshFileError(f"glTF nodes[{index}] has a transform that is not finite")
+    return m
+
+
+def _gltf_primitive(gltf: _Gltf, prim: dict, where: str, notes: list):
+    """One triangle primitive -> (vertices, faces, normals or None, uvs or None); None for points and lines."""
+    mode = prim.get("mode", 4)
+    if mode in _GLTF_MODES:
+        notes.append(f"{where} is a {_GLTF_MODES[mode]} primitive, ignored (only triangles are rendered)")
+        return None
+    if mode not in (4, 5, 6):
+        raise MeshFileError(f"{where} has an unknown mode {mode!r}")
+    attributes = prim.get("attributes", {})
+    if "POSITION" not in attributes:
+        raise MeshFileError(f"{where} has no POSITION attribute")
+    vertices = gltf.accessor(attributes["POSITION"], "POSITION", (3,), floats_only=True)
+    normals = gltf.accessor(attributes["NORMAL"], "NORMAL", (3,), floats_only=True) if "NORMAL" in attributes else None
+    uvs = gltf.accessor(attributes["TEXCOORD_0"], "TEXCOORD_0", (2,)) if "TEXCOORD_0" in attributes else None
+    for name, values in (("POSITION", vertices), ("NORMAL", normals), ("TEXCOORD_0", uvs)):
+        if values is not None:
+            if len(values) != len(vertices):
+                raise MeshFileError(f"{where}: {name} has {len(values)} items for {len(vertices)} vertices")
+            _finite_rows(values, f"{where} {name}")
+    if uvs is not None:
+        uvs = np.column_stack([uvs[:, 0], 1.0 - uvs[:, 1]])  # glTF's origin is the upper left
+    unused = sorted(k for k in attributes if k not in ("POSITION", "NORMAL", "TEXCOORD_0"))
+    if unused:
+        notes.append(f"{where}: attributes {', '.join(unused)} are not used "
+                     "(tangents come from TEXCOORD_0, reflectance from the scene)")
+    if prim.get("targets"):
+        notes.append(f"{where}: morph targets are ignored (the base shape is rendered)")
+    order = (gltf.indices(prim["indices"], len(vertices)) if "indices" in prim
+             else np.arange(len(vertices), dtype=np.int64))
+    if mode == 4:
+        if len(order) % 3:
+            raise MeshFileError(f"{where} has {len(order)} indices, not a multiple of 3")
+        faces = order.reshape(-1, 3)
+    elif len(order) < 3:
+        faces = np.zeros((0, 3), dtype=np.int64)
+    elif mode == 5:  # strip: every other triangle reversed to keep the winding
+        k = np.arange(len(order) - 2)
+        faces = np.column_stack([order[k], order[k + 1 + k % 2], order[k + 2 - k % 2]])
+    else:  # fan
+        faces = np.column_stack([np.full(len(order) - 2, order[0]), order[1:-1], order[2:]])
+    return vertices, faces, normals, uvs
+
+
+def _read_gltf(data: bytes, folder: Path, glb: bool, limit: int) -> MeshData:
+    binary = None
+    if glb:
+        if len(data) < 20 or data[:4] != b"glTF":
+            raise MeshFileError("is not a GLB file (no 'glTF' header)")
+        version, length = struct.unpack_from("<II", data, 4)
+        if version != 2:
+            raise MeshFileError(f"is GLB version {version}; only glTF 2.0 is supported")
+        chunks, offset = [], 12
+        while offset + 8 <= min(length, len(data)):
+            size, kind = struct.unpack_from("<II", data, offset)
+            chunks.append((kind, data[offset + 8:offset + 8 + size]))
+            offset += 8 + size
+        if not chunks or chunks[0][0] != 0x4E4F534A:
+            raise MeshFileError("has no JSON chunk first")
+        text = chunks[0][1]
+        binary = next((c for k, c in chunks[1:] if k == 0x004E4942), None)
+    else:
+        text = data
+    try:
+        doc = json.loads(text)
+    except (ValueError, RecursionError) as exc:
+        raise MeshFileError(f"has an invalid glTF JSON document: {exc}") from None
+    if not isinstance(doc, dict):
+        raise MeshFileError("has a glTF document that is not a JSON object")
+    required = doc.get("extensionsRequired") or []
+    if required:
+        raise MeshFileError(f"requires glTF extensions {', '.join(map(str, required))}, which are not supported")
+    gltf = _Gltf(doc, binary, folder, limit)
+    if "scenes" in doc:
+        roots = gltf.item("scenes", doc.get("scene", 0)).get("nodes", [])
+    else:  # no scene: every node that is no other's child
+        children = {c for n in gltf._list("nodes") if isinstance(n, dict) for c in n.get("children", [])}
+        roots = [i for i in range(len(gltf._list("nodes"))) if i not in children]
+    notes: list = []
+    parts, used_meshes, stack, seen = [], set(), [(r, np.eye(4)) for r in reversed(roots)], set()
+    while stack:
+        index, parent = stack.pop()
+        node = gltf.item("nodes", index)
+        if index in seen:
+            raise MeshFileError(f"glTF nodes[{index}] is reached twice (the node hierarchy must be a tree)")
+        seen.add(index)
+        world = parent @ _node_matrix(node, index)
+        if "skin" in node:
+            notes.append(f"glTF nodes[{index}]: its skin is ignored (the bind pose is rendered)")
+        if "mesh" in node:
+            used_meshes.add(node["mesh"])
+            mesh = gltf.item("meshes", node["mesh"])
+            linear, det = world[:3, :3], np.linalg.det(world[:3, :3])
+            if not np.isfinite(det) or abs(det) <= 1e-300:
+                raise MeshFileError(f"glTF nodes[{index}] has a singular transform")
+            for p, prim in enumerate(mesh.get("primitives", [])):
+                got = _gltf_primitive(gltf, prim, f"glTF meshes[{node['mesh']}].primitives[{p}]", notes)
+                if got is None:
+                    continue
+                vertices, faces, normals, uvs = got
+                vertices = vertices @ linear.T + world[:3, 3]
+                if normals is not None:
+                    normals = normals @ np.linalg.inv(linear)  # (A^-T n) as rows
+                if det < 0:  # a mirroring transform reverses the winding (glTF 2.0, 3.7.4)
+                    faces = faces[:, ::-1]
+                parts.append((vertices, faces, normals, uvs))
+        stack.extend((c, world) for c in reversed(node.get("children", [])))
+    skipped = len(gltf._list("meshes")) - len(used_meshes)
+    if skipped > 0:
+        notes.append(f"{skipped} glTF meshes are in no node of the scene, ignored")
+    if "materials" in doc:
+        notes.append("its materials are not used: the scene's [materials] give the reflectance")
+    parts = [p for p in parts if len(p[1])]
+    if not parts:
+        raise MeshFileError("has no triangles in its scene")
+    for k, what in ((2, "NORMAL"), (3, "TEXCOORD_0")):
+        have = [p[k] is not None for p in parts]
+        if any(have) and not all(have):
+            raise MeshFileError(f"has primitives with and without {what}; all must have it or none")
+    offsets = np.cumsum([0] + [len(p[0]) for p in parts[:-1]])
+    vertices = np.concatenate([p[0] for p in parts])
+    faces = np.concatenate([p[1] + o for p, o in zip(parts, offsets)])
+    normals = np.concatenate([p[2] for p in parts]) if parts[0][2] is not None else None
+    uvs = np.concatenate([p[3] for p in parts]) if parts[0][3] is not None else None
+    _finite_rows(vertices, "transformed vertex")
+    return MeshData(vertices, faces, normals, uvs, tuple(dict.fromkeys(notes)))
+
+
+#: File suffixes :func:`read_mesh` reads (case-insensitive).
+MESH_SUFFIXES = (".obj", ".ply", ".stl", ".off", ".glb", ".gltf")
+
+
+def read_mesh(path, limit: int = MAX_MESH_BYTES) -> MeshData:
+    """Read the mesh file ``path`` (format by suffix, one of :data:`MESH_SUFFIXES`).
+
+    Parameters
+    ----------
+    path : str or Path
+    limit : int
+        Largest size in bytes of the file and of each glTF buffer file.
+
+    Returns
+    -------
+    MeshData
+
+    Raises
+    ------
+    MeshFileError
+        If the file is not a regular file of at most ``limit`` bytes, or not
+        a mesh that can be read exactly (see the module docstring).
+    OSError
+        If it cannot be opened.
+    """
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix not in MESH_SUFFIXES:
+        raise MeshFileError(f"has suffix {suffix!r}; allowed: {', '.join(MESH_SUFFIXES)}")
+    data = read_regular_file(path, limit)
+    if suffix == ".obj":
+        return _read_obj(data)
+    if suffix == ".off":
+        return _read_off(data)
+    if suffix == ".stl":
+        return _read_stl(data)
+    if suffix == ".ply":
+        return _read_ply(data)
+    return _read_gltf(data, path.parent, suffix == ".glb", limit)
