@@ -128,7 +128,14 @@ def _corner_vertices(corners: np.ndarray, positions, uvs, normals):
     Triples are sorted, so a file whose three indices agree keeps its
     position order.
     """
-    triples, inverse = np.unique(corners.reshape(-1, 3), axis=0, return_inverse=True)
+    flat = corners.reshape(-1, 3)
+    span = (len(uvs) + 1, len(normals) + 1)
+    if len(positions) * span[0] * span[1] < 2**62:  # one integer key per triple: a 1-D unique, ~5x faster
+        keys, inverse = np.unique((flat[:, 0] * span[0] + flat[:, 1] + 1) * span[1] + flat[:, 2] + 1,
+                                  return_inverse=True)
+        triples = np.column_stack([keys // span[1] // span[0], keys // span[1] % span[0] - 1, keys % span[1] - 1])
+    else:
+        triples, inverse = np.unique(flat, axis=0, return_inverse=True)
     faces = inverse.reshape(-1, 3).astype(np.int64)
     vertices = positions[triples[:, 0]]
     uv = uvs[triples[:, 1]] if triples[0, 1] >= 0 else None
@@ -157,7 +164,18 @@ _FLOAT = re.compile(r"[+-]?(?:(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?|nan|inf|infin
 _INT = re.compile(r"[+-]?\d+", re.ASCII)
 
 
+_NUMBER_RUN = re.compile(rf"(?:{_FLOAT.pattern})(?: (?:{_FLOAT.pattern}))*", re.IGNORECASE | re.ASCII)
+_CORNER = {  # (has vt, has vn) -> one face corner
+    (False, False): re.compile(r"[+-]?\d+", re.ASCII),
+    (True, False): re.compile(r"[+-]?\d+/[+-]?\d+", re.ASCII),
+    (False, True): re.compile(r"[+-]?\d+//[+-]?\d+", re.ASCII),
+    (True, True): re.compile(r"[+-]?\d+/[+-]?\d+/[+-]?\d+", re.ASCII),
+}
+_CORNER_RUN = {k: re.compile(rf"(?:{p.pattern} )*{p.pattern}", re.ASCII) for k, p in _CORNER.items()}
+
+
 def _numbers(tokens: list, line: int, keyword: str, counts: tuple) -> list:
+    """The numbers of one statement, or an error naming its line."""
     if len(tokens) not in counts:
         allowed = " or ".join(str(c) for c in counts)
         raise MeshFileError(f"line {line}: '{keyword}' needs {allowed} numbers, got {len(tokens)}")
@@ -172,120 +190,126 @@ def _integers(tokens: list, line: int, what: str) -> list:
     return [int(t) for t in tokens]
 
 
-def _obj_index(token: str, count: int, line: int, what: str, total: int | None = None) -> int:
-    """A 1-based (or negative, relative) OBJ index -> 0-based."""
-    (index,) = _integers([token], line, f"{what} index")
-    if index == 0:
-        raise MeshFileError(f"line {line}: {what} index 0 is invalid (OBJ indices start at 1; "
-                            "negative ones count back from the last one defined)")
-    if index < 0:
-        if -index > count:
-            raise MeshFileError(f"line {line}: {what} index {index} reaches before the first one "
-                                f"({count} defined so far)")
-        return count + index
-    return index - 1
+def _table(statements: list, lines: list, keyword: str, counts: tuple, width: int) -> np.ndarray:
+    """The first ``width`` numbers of every statement -> ``(n, width)`` float64.
+
+    One regular-expression pass checks all the numbers at once; only when it
+    fails are the statements checked one by one, to name the first bad line.
+    """
+    if not statements:
+        return np.zeros((0, width))
+    sizes = np.fromiter(map(len, statements), dtype=np.int64, count=len(statements))
+    flat = [t for row in statements for t in (row + ["0", "0"])[:width]]  # vt's v defaults to 0
+    if not (np.isin(sizes, counts).all() and _NUMBER_RUN.fullmatch(" ".join(flat))):
+        for row, line in zip(statements, lines):
+            _numbers(row, line, keyword, counts)
+    values = np.array(flat, dtype=np.float64).reshape(-1, width)
+    _finite_rows(values, {"v": "vertex", "vt": "texture coordinate", "vn": "normal"}[keyword], lines)
+    return values
+
+
+def _obj_indices(raw: np.ndarray, defined: np.ndarray, total: int, lines: np.ndarray, what: str) -> np.ndarray:
+    """1-based (negative: relative to the ``defined`` so far) OBJ indices -> 0-based; errors name the line."""
+    out = np.where(raw < 0, raw + defined, raw - 1)
+    bad = (raw == 0) | (out < 0) | (out >= total)
+    if bad.any():
+        i = int(np.argmax(bad))
+        if raw[i] == 0:
+            reason = "0 is invalid (OBJ indices start at 1; negative ones count back from the last one defined)"
+        elif raw[i] < 0:
+            reason = f"{raw[i]} reaches before the first one ({defined[i]} defined before this line)"
+        else:
+            reason = f"{raw[i]} is beyond the {total} in the file"
+        raise MeshFileError(f"line {lines[i]}: {what} index {reason}")
+    return out
 
 
 def _read_obj(data: bytes) -> MeshData:
     text = data.decode("utf-8", errors="surrogateescape")
-    positions, position_lines, texcoords, texcoord_lines, normals, normal_lines = [], [], [], [], [], []
-    corners, corner_lines = [], []  # per triangle: 3 x (v, vt, vn); the line of each triangle
-    layout = None  # (has vt, has vn) of the first face: every corner must match it
-    notes, counts = [], {"l": 0, "p": 0, "s": 0, "extra": 0, "w": 0}
-    mtllibs = []
-    pending = ""
-    for number, raw in enumerate(text.splitlines(), start=1):
-        raw = pending + raw.split("#", 1)[0]
-        if raw.endswith("\\"):  # a continued line joins the next
-            pending = raw[:-1] + " "
+    rows = {"v": ([], []), "vt": ([], []), "vn": ([], [])}
+    faces, face_lines, face_defined = [], [], []
+    counts, mtllibs, notes = {"l": 0, "p": 0, "s": 0}, [], []
+    pending, number = "", 0
+    for count, line in enumerate(text.splitlines(), start=1):
+        if line.endswith("\\"):  # continued on the next line; errors name the statement's first line
+            pending, number = pending + line[:-1] + " ", number if pending else count
             continue
-        pending = ""
-        tokens = raw.split()
+        if pending:
+            line, pending = pending + line, ""
+        else:
+            number = count
+        tokens = (line.partition("#")[0] if "#" in line else line).split()
         if not tokens:
             continue
-        keyword, args = tokens[0], tokens[1:]
-        if keyword == "v":
-            xyz = _numbers(args, number, keyword, (3, 4, 6, 7))
-            counts["extra"] += len(xyz) > 3
-            positions.append(xyz[:3])
-            position_lines.append(number)
-        elif keyword == "vt":
-            uvw = _numbers(args, number, keyword, (1, 2, 3))
-            counts["w"] += len(uvw) == 3 and uvw[2] != 0.0
-            texcoords.append((uvw + [0.0])[:2])
-            texcoord_lines.append(number)
-        elif keyword == "vn":
-            normals.append(_numbers(args, number, keyword, (3,)))
-            normal_lines.append(number)
+        keyword = tokens[0]
+        if keyword in rows:
+            rows[keyword][0].append(tokens[1:])
+            rows[keyword][1].append(number)
         elif keyword == "f":
-            if len(args) < 3:
-                raise MeshFileError(f"line {number}: a face needs at least 3 corners, got {len(args)}")
-            polygon = []
-            for corner in args:
-                parts = corner.split("/")
-                if len(parts) > 3 or parts[0] == "":
-                    raise MeshFileError(f"line {number}: malformed face corner {corner!r} "
-                                        "(allowed: v, v/vt, v//vn, v/vt/vn)")
-                parts += [""] * (3 - len(parts))
-                shape = (parts[1] != "", parts[2] != "")
-                if layout is None:
-                    layout = shape
-                elif shape != layout:
-                    have = lambda s: "/".join(n for n, h in zip(("vt", "vn"), s) if h) or "neither vt nor vn"  # noqa: E731
-                    raise MeshFileError(f"line {number}: corner {corner!r} has {have(shape)} but earlier "
-                                        f"corners have {have(layout)}; every corner must give the same")
-                polygon.append((
-                    _obj_index(parts[0], len(positions), number, "vertex"),
-                    _obj_index(parts[1], len(texcoords), number, "texture coordinate") if shape[0] else -1,
-                    _obj_index(parts[2], len(normals), number, "normal") if shape[1] else -1,
-                ))
-            for triangle in _fan(polygon):
-                corners.append(triangle)
-                corner_lines.append(number)
-        elif keyword in ("l", "p", "s"):
+            if len(tokens) < 4:
+                raise MeshFileError(f"line {number}: a face needs at least 3 corners, got {len(tokens) - 1}")
+            faces.append(tokens[1:])
+            face_lines.append(number)
+            face_defined.append((len(rows["v"][0]), len(rows["vt"][0]), len(rows["vn"][0])))
+        elif keyword in counts:
             counts[keyword] += 1
+        elif keyword == "mtllib":
+            mtllibs.append(" ".join(tokens[1:]))
         elif keyword in _OBJ_IGNORED:
-            if keyword == "mtllib":
-                mtllibs.append(" ".join(args))
-            elif _OBJ_IGNORED[keyword] not in notes:
+            if _OBJ_IGNORED[keyword] not in notes:
                 notes.append(_OBJ_IGNORED[keyword])
-        elif keyword in _OBJ_SILENT:
-            pass
         elif keyword in _OBJ_FREEFORM:
             raise MeshFileError(f"line {number}: free-form geometry ('{keyword}') is not supported; "
                                 "only polygonal faces ('f') are")
-        else:
+        elif keyword not in _OBJ_SILENT:
             raise MeshFileError(f"line {number}: unknown statement {keyword!r}")
-    if not corners:
+    if not faces:
         raise MeshFileError("has no faces ('f' statements)")
-    corners = np.asarray(corners, dtype=np.int64)
-    for k, (what, table, lines) in enumerate((("vertex", positions, position_lines),
-                                              ("texture coordinate", texcoords, texcoord_lines),
-                                              ("normal", normals, normal_lines))):
-        used = corners[:, :, k]
-        if k and used[0, 0] < 0:
-            continue
-        beyond = np.any(used >= len(table), axis=1)  # forward references resolved against the whole file
-        if beyond.any():
-            i = int(np.argmax(beyond))
-            raise MeshFileError(f"line {corner_lines[i]}: {what} index {int(used[i].max()) + 1} is beyond "
-                                f"the {len(table)} {what}s in the file")
-        values = np.asarray(table, dtype=np.float64).reshape(-1, 3 if k != 1 else 2)
-        _finite_rows(values, what, lines)
+    positions = _table(*rows["v"], "v", (3, 4, 6, 7), 3)
+    texcoords = _table(*rows["vt"], "vt", (1, 2, 3), 2)
+    normals = _table(*rows["vn"], "vn", (3,), 3)
+
+    first = faces[0][0]
+    layout = ("/" in first and first.split("/")[1] != "", first.count("/") == 2)
+    sizes = np.fromiter(map(len, faces), dtype=np.int64, count=len(faces))
+    corners = [c for face in faces for c in face]
+    lines = np.repeat(np.asarray(face_lines), sizes)
+    if not _CORNER_RUN[layout].fullmatch(" ".join(corners)):
+        forms = {(False, False): "v", (True, False): "v/vt", (False, True): "v//vn", (True, True): "v/vt/vn"}
+        for corner, line in zip(corners, lines):
+            if not _CORNER[layout].fullmatch(corner):
+                raise MeshFileError(f"line {line}: face corner {corner!r} is not of the form "
+                                    f"{forms[layout]} that the first face uses (every corner must give "
+                                    "the same: v, v/vt, v//vn or v/vt/vn, with integer indices)")
+    width = 1 + layout[0] + layout[1]
+    raw = np.array(" ".join(corners).replace("/", " ").split(), dtype=np.int64).reshape(-1, width)
+    defined = np.repeat(np.asarray(face_defined, dtype=np.int64), sizes, axis=0)
+    index = np.full((len(raw), 3), -1, dtype=np.int64)
+    columns = [(0, positions, "vertex")] + [(k, table, what) for k, table, what, used in (
+        (1, texcoords, "texture coordinate", layout[0]), (2, normals, "normal", layout[1])) if used]
+    for j, (k, table, what) in enumerate(columns):
+        index[:, k] = _obj_indices(raw[:, j], defined[:, k], len(table), lines, what)
+    # Fan triangulation of every polygon: corners (0, i, i + 1) of each.
+    start = np.cumsum(sizes) - sizes
+    polygon = np.repeat(np.arange(len(sizes)), sizes - 2)
+    step = np.arange(len(polygon)) - np.repeat(np.cumsum(sizes - 2) - (sizes - 2), sizes - 2) + 1
+    triangles = np.stack([start[polygon], start[polygon] + step, start[polygon] + step + 1], axis=1)
+
     if mtllibs:
         notes.insert(0, _OBJ_IGNORED["mtllib"].format(", ".join(repr(m) for m in mtllibs)))
     if counts["l"] or counts["p"]:
-        notes.append(f"its {counts['l']} line and {counts['p']} point statements are ignored (only faces are rendered)")
-    if counts["s"] and layout and not layout[1]:
-        notes.append("its smoothing groups are ignored: vertex normals are area-weighted over all faces sharing a vertex")
-    if counts["extra"]:
-        notes.append(f"the vertex colours or weights of {counts['extra']} vertices are ignored")
-    if counts["w"]:
-        notes.append(f"the third texture coordinate (w) of {counts['w']} 'vt' statements is ignored")
-    vertices, faces, vn, vt = _corner_vertices(
-        corners, np.asarray(positions, dtype=np.float64).reshape(-1, 3),
-        np.asarray(texcoords, dtype=np.float64).reshape(-1, 2), np.asarray(normals, dtype=np.float64).reshape(-1, 3),
-    )
+        notes.append(f"its {counts['l']} line and {counts['p']} point statements are ignored "
+                     "(only faces are rendered)")
+    if counts["s"] and not layout[1]:
+        notes.append("its smoothing groups are ignored: vertex normals are area-weighted "
+                     "over all faces sharing a vertex")
+    extra = sum(len(t) > 3 for t in rows["v"][0])
+    if extra:
+        notes.append(f"the colours or weights of {extra} vertices are ignored")
+    third = sum(len(t) == 3 and float(t[2]) != 0.0 for t in rows["vt"][0])
+    if third:
+        notes.append(f"the third texture coordinate (w) of {third} 'vt' statements is ignored")
+    vertices, faces, vn, vt = _corner_vertices(index[triangles], positions, texcoords, normals)
     return MeshData(vertices, faces, vn, vt, tuple(notes))
 
 
