@@ -14,8 +14,11 @@ from __future__ import annotations
 import json
 import os
 import struct
+import subprocess
+import sys
 import textwrap
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -238,3 +241,28 @@ def test_gltf_buffers_only_beside_the_file(tmp_path):
                "meshes": [{"primitives": [{"attributes": {"POSITION": 0}}]}], "nodes": [{"mesh": 0}]}
         with pytest.raises(SceneError, match=message):
             _load(tmp_path / "sub" if uri == "../x.bin" else tmp_path, "b.gltf", json.dumps(doc))
+
+
+# -- what the command line shows (issue 17 item 16) -----------------------------------------------
+
+CLI_CASES = {
+    "nan.stl": (OTHER_ERRORS["nan.stl"][0].encode(), "line 6: vertex 2 is not finite: [nan, 1.0, 0.0]"),
+    "nanbin.stl": (OTHER_ERRORS["nanbin.stl"][0], "vertex 2 is not finite: [nan, 1.0, 0.0]"),
+    "nan.glb": (_triangle(**GLTF_ERRORS["nan matrix"][0]), "glTF nodes[0] has a transform that is not finite"),
+}
+
+
+@pytest.mark.parametrize("name", sorted(CLI_CASES))
+def test_cli_shows_one_line_and_no_library_noise(name, tmp_path):
+    """On main: numpy RuntimeWarnings (STL) or trimesh messages (GLB) came before the error."""
+    data, message = CLI_CASES[name]
+    (tmp_path / name).write_bytes(data)
+    (tmp_path / "scene.toml").write_text(SCENE.format(mesh=name) + "[camera]\nposition = [0, 0, 3]\n"
+                                         "look_at = [0, 0, 0]\nwidth = 4\nheight = 4\n")
+    root = Path(__file__).resolve().parents[2]
+    done = subprocess.run([sys.executable, "-m", "radiometry.cli", "render", "scene.toml", "--out", "x.npy"],
+                          cwd=tmp_path, env={**os.environ, "PYTHONPATH": str(root)}, capture_output=True,
+                          text=True, timeout=120)
+    assert done.returncode == 2
+    assert done.stderr.splitlines() == [
+        f"radiometry render: error: scene.toml: objects[0].mesh: mesh file '{name}': {message}"], done.stderr
