@@ -459,8 +459,7 @@ def _read_ply(data: bytes) -> MeshData:
     for key in ("vertex_colors", "face_colors"):
         if kwargs.get(key) is not None:
             notes.append(f"its {key.replace('_', ' ').replace('colors', 'colours')} are ignored")
-    return MeshData(np.asarray(kwargs["vertices"], dtype=np.float64), faces.astype(np.int64), normals, uvs,
-                    tuple(notes))
+    return MeshData(vertices, faces.astype(np.int64), normals, uvs, tuple(notes))
 
 
 # --------------------------------------------------------------------------

@@ -112,7 +112,8 @@ def test_scene_file_size_is_bounded(tmp_path):
     big = tmp_path / "big.toml"
     with open(big, "wb") as f:
         f.truncate(MAX_SCENE_BYTES + 1)  # sparse: no disk used
-    with pytest.raises(SceneError, match=rf"is {MAX_SCENE_BYTES + 1} bytes, more than the {MAX_SCENE_BYTES}-byte limit"):
+    limit = MAX_SCENE_BYTES
+    with pytest.raises(SceneError, match=rf"is {limit + 1} bytes, more than the {limit}-byte limit"):
         load_scene(big)
 
 

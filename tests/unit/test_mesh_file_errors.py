@@ -155,8 +155,8 @@ def _triangle(node=None, primitive=None, indices=(0, 1, 2), **top) -> bytes:
     doc = {
         "asset": {"version": "2.0"},
         "buffers": [{"byteLength": len(binary)}],
-        "bufferViews": [{"buffer": 0, "byteOffset": 0, "byteLength": 36}, {"buffer": 0, "byteOffset": 36, "byteLength": 36},
-                        {"buffer": 0, "byteOffset": 72, "byteLength": 6}],
+        "bufferViews": [{"buffer": 0, "byteOffset": start, "byteLength": length}
+                        for start, length in ((0, 36), (36, 36), (72, 6))],
         "accessors": [{"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3"},
                       {"bufferView": 1, "componentType": 5126, "count": 3, "type": "VEC3"},
                       {"bufferView": 2, "componentType": 5123, "count": 3, "type": "SCALAR"}],
