@@ -112,8 +112,9 @@ def _finite_rows(values: np.ndarray, what: str, lines=None) -> None:
     bad = ~np.all(np.isfinite(values), axis=1)
     if bad.any():
         i = int(np.argmax(bad))
-        where = f"line {lines[i]}: " if lines is not None else ""
-        raise MeshFileError(f"{where}{what} {i} is not finite: {values[i].tolist()}")
+        # A line names the statement; without lines, the row's 0-based index does.
+        where = f"line {lines[i]}: {what}" if lines is not None else f"{what} {i}"
+        raise MeshFileError(f"{where} is not finite: {values[i].tolist()}")
 
 
 def _fan(polygon: list) -> list:
@@ -566,6 +567,12 @@ class _Gltf:
         return values
 
 
+def _prescaled_columns(a: np.ndarray) -> np.ndarray:
+    """``a`` divided by its largest magnitude: same directions, no overflow in products of its entries."""
+    big = np.abs(a).max()
+    return a / big if big > 0 else a
+
+
 def _node_matrix(node: dict, index: int) -> np.ndarray:
     """The node's local 4 x 4 transform (``matrix``, or translation, rotation, scale)."""
     try:
@@ -677,23 +684,30 @@ def _read_gltf(data: bytes, folder: Path, glb: bool, limit: int) -> MeshData:
         if index in seen:
             raise MeshFileError(f"glTF nodes[{index}] is reached twice (the node hierarchy must be a tree)")
         seen.add(index)
-        world = parent @ _node_matrix(node, index)
+        with np.errstate(over="ignore", invalid="ignore"):  # checked just below, without numpy's warning
+            world = parent @ _node_matrix(node, index)
+        if not np.all(np.isfinite(world)):
+            raise MeshFileError(f"glTF nodes[{index}]: its transform times its parents' is not finite")
         if "skin" in node:
             notes.append(f"glTF nodes[{index}]: its skin is ignored (the bind pose is rendered)")
         if "mesh" in node:
             used_meshes.add(node["mesh"])
             mesh = gltf.item("meshes", node["mesh"])
-            linear, det = world[:3, :3], np.linalg.det(world[:3, :3])
-            if not np.isfinite(det) or abs(det) <= 1e-300:
+            linear = world[:3, :3]
+            columns = np.linalg.norm(_prescaled_columns(linear), axis=0)
+            det = np.linalg.det(_prescaled_columns(linear))
+            # Singular to working precision: no inverse transpose for the normals, no orientation.
+            if not abs(det) > 8 * np.finfo(np.float64).eps * np.prod(columns):
                 raise MeshFileError(f"glTF nodes[{index}] has a singular transform")
             for p, prim in enumerate(mesh.get("primitives", [])):
                 got = _gltf_primitive(gltf, prim, f"glTF meshes[{node['mesh']}].primitives[{p}]", notes)
                 if got is None:
                     continue
                 vertices, faces, normals, uvs = got
-                vertices = vertices @ linear.T + world[:3, 3]
-                if normals is not None:
-                    normals = normals @ np.linalg.inv(linear)  # (A^-T n) as rows
+                with np.errstate(over="ignore", invalid="ignore"):  # checked once the parts are joined
+                    vertices = vertices @ linear.T + world[:3, 3]
+                    if normals is not None:  # (A^-T n) as rows; any length, so the prescaled A serves
+                        normals = normals @ np.linalg.inv(_prescaled_columns(linear))
                 if det < 0:  # a mirroring transform reverses the winding (glTF 2.0, 3.7.4)
                     faces = faces[:, ::-1]
                 parts.append((vertices, faces, normals, uvs))
@@ -716,6 +730,8 @@ def _read_gltf(data: bytes, folder: Path, glb: bool, limit: int) -> MeshData:
     normals = np.concatenate([p[2] for p in parts]) if parts[0][2] is not None else None
     uvs = np.concatenate([p[3] for p in parts]) if parts[0][3] is not None else None
     _finite_rows(vertices, "transformed vertex")
+    if normals is not None:
+        _finite_rows(normals, "transformed normal")
     return MeshData(vertices, faces, normals, uvs, tuple(dict.fromkeys(notes)))
 
 

@@ -56,9 +56,9 @@ OBJ_ERRORS = {
     "beyond": (TRI + "f 1 2 4\n", r"line 4: vertex index 4 is beyond the 3 in the file"),
     "before the first": (TRI + "f -4 1 2\n", r"line 4: vertex index -4 reaches before the first one"),
     "two corners": (TRI + "f 1 2\n", r"line 4: a face needs at least 3 corners, got 2"),
-    "nan vertex": ("v 0 0 0\nv 1 nan 0\nv 0 1 0\nf 1 2 3\n", r"line 2: vertex 1 is not finite"),
-    "inf vertex": ("v 0 0 0\nv 1 0 0\nv 0 1 -inf\nf 1 2 3\n", r"line 3: vertex 2 is not finite"),
-    "nan normal": (TRI + "vn 0 0 1\nvn nan 0 1\nf 1//1 2//2 3//1\n", r"line 5: normal 1 is not finite"),
+    "nan vertex": ("v 0 0 0\nv 1 nan 0\nv 0 1 0\nf 1 2 3\n", r"line 2: vertex is not finite"),
+    "inf vertex": ("v 0 0 0\nv 1 0 0\nv 0 1 -inf\nf 1 2 3\n", r"line 3: vertex is not finite"),
+    "nan normal": (TRI + "vn 0 0 1\nvn nan 0 1\nf 1//1 2//2 3//1\n", r"line 5: normal is not finite"),
     "uv index 0": (TRI + "vt 0 0\nf 1/0 2/1 3/1\n", r"line 5: texture coordinate index 0 is invalid"),
     "normal beyond": (TRI + "vn 0 0 1\nf 1//1 2//1 3//2\n", r"line 5: normal index 2 is beyond the 1"),
     "mixed corners": (TRI + "vt 0 0\nf 1/1 2/1 3/1\nf 1 2 3\n", r"line 6: face corner '1' is not of the form v/vt"),
@@ -107,9 +107,9 @@ def test_obj_notes_name_the_object(tmp_path):
 OTHER_ERRORS = {
     "off.off": ("OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 3\n", r"line 6: face index out of range \[0, 3\)"),
     "off2.off": ("OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n2 0 1\n", r"line 6: a face needs at least 3 corners"),
-    "off3.off": ("OFF\n3 1 0\n0 0 0\n1 nan 0\n0 1 0\n3 0 1 2\n", r"line 4: vertex 1 is not finite"),
+    "off3.off": ("OFF\n3 1 0\n0 0 0\n1 nan 0\n0 1 0\n3 0 1 2\n", r"line 4: vertex is not finite"),
     "nan.stl": ("solid x\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 1 0 0\nvertex nan 1 0\n"
-                "endloop\nendfacet\nendsolid x\n", r"line 6: vertex 2 is not finite"),
+                "endloop\nendfacet\nendsolid x\n", r"line 6: vertex is not finite"),
     "four.stl": ("solid x\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 1 0 0\nvertex 0 1 0\nvertex 1 1 0\n"
                  "endloop\nendfacet\nendsolid x\n", r"line 8: a facet needs 3 vertices, got 4"),
     "nanbin.stl": (b"\0" * 80 + struct.pack("<I", 1) + np.array([0, 0, 1, 0, 0, 0, 1, 0, 0, np.nan, 1, 0], "<f4")
@@ -246,7 +246,7 @@ def test_gltf_buffers_only_beside_the_file(tmp_path):
 # -- what the command line shows (issue 17 item 16) -----------------------------------------------
 
 CLI_CASES = {
-    "nan.stl": (OTHER_ERRORS["nan.stl"][0].encode(), "line 6: vertex 2 is not finite: [nan, 1.0, 0.0]"),
+    "nan.stl": (OTHER_ERRORS["nan.stl"][0].encode(), "line 6: vertex is not finite: [nan, 1.0, 0.0]"),
     "nanbin.stl": (OTHER_ERRORS["nanbin.stl"][0], "vertex 2 is not finite: [nan, 1.0, 0.0]"),
     "nan.glb": (_triangle(**GLTF_ERRORS["nan matrix"][0]), "glTF nodes[0] has a transform that is not finite"),
 }
@@ -266,3 +266,18 @@ def test_cli_shows_one_line_and_no_library_noise(name, tmp_path):
     assert done.returncode == 2
     assert done.stderr.splitlines() == [
         f"radiometry render: error: scene.toml: objects[0].mesh: mesh file '{name}': {message}"], done.stderr
+
+
+def test_gltf_transforms_that_overflow_are_one_error(tmp_path):
+    """Finite node matrices whose product overflows: a SceneError, not numpy's RuntimeWarning (an error here)."""
+    big = {"matrix": [1e200, 0, 0, 0, 0, 1e200, 0, 0, 0, 0, 1e200, 0, 0, 0, 0, 1]}
+    data = _triangle(node={**big, "children": [1]})
+    doc = json.loads(data[20:20 + struct.unpack_from("<I", data, 12)[0]])
+    doc["nodes"].append({**big, "mesh": 0})
+    glb = _glb(doc, data[28 + struct.unpack_from("<I", data, 12)[0]:])
+    with pytest.raises(SceneError, match=r"glTF nodes\[1\]: its transform times its parents' is not finite"):
+        _load(tmp_path, "big.glb", glb)
+    doc["nodes"] = [{"matrix": [1e60, 0, 0, 0, 0, 1e60, 0, 0, 0, 0, 1e60, 0, 0, 0, 0, 1], "mesh": 0}]
+    obj = _load(tmp_path, "big1.glb", _glb(doc, data[28 + struct.unpack_from("<I", data, 12)[0]:])).objects[0]
+    np.testing.assert_allclose(obj.vertex_normals, NORMALS / np.linalg.norm(NORMALS, axis=1, keepdims=True),
+                               rtol=1e-7)
