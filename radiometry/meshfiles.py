@@ -107,6 +107,16 @@ def read_regular_file(path: Path, limit: int) -> bytes:
     return data
 
 
+def _widened(values) -> np.ndarray:
+    """A float64 copy of file data; non-finite values are left for :func:`_finite_rows` to name.
+
+    Widening a float32 signalling NaN raises numpy's "invalid value" warning,
+    which would print before the one-line error.
+    """
+    with np.errstate(invalid="ignore"):
+        return np.array(values, dtype=np.float64)
+
+
 def _finite_rows(values: np.ndarray, what: str, lines=None) -> None:
     """Raise naming the first row (and its line) with a non-finite number."""
     bad = ~np.all(np.isfinite(values), axis=1)
@@ -382,8 +392,8 @@ def _read_stl(data: bytes) -> MeshData:
     binary = len(data) >= 84 and len(data) == 84 + 50 * struct.unpack_from("<I", data, 80)[0]
     if binary:
         records = np.frombuffer(data, dtype=_STL_BINARY, offset=84)
-        corners = records["corners"].astype(np.float64).reshape(-1, 3)
-        stored = records["normal"].astype(np.float64)
+        corners = _widened(records["corners"]).reshape(-1, 3)
+        stored = _widened(records["normal"])
         lines = None
     else:
         corners, stored, lines, loop = [], [], [], []
@@ -439,7 +449,7 @@ def _read_ply(data: bytes) -> MeshData:
     kwargs = load_ply(io.BytesIO(data), skip_materials=True)
     if "vertices" not in kwargs or "faces" not in kwargs:
         raise MeshFileError("has no faces")
-    vertices = np.asarray(kwargs["vertices"], dtype=np.float64)
+    vertices = _widened(kwargs["vertices"])
     faces = np.asarray(kwargs["faces"])
     if faces.ndim != 2 or faces.shape[1] != 3 or faces.dtype.kind not in "iu" or not len(faces):
         raise MeshFileError("has faces that are not lists of vertex indices")
@@ -447,11 +457,11 @@ def _read_ply(data: bytes) -> MeshData:
         raise MeshFileError(f"has face indices outside [0, {len(vertices)})")
     _finite_rows(vertices, "vertex")
     normals = kwargs.get("vertex_normals")
-    normals = None if normals is None else np.asarray(normals, dtype=np.float64)
+    normals = None if normals is None else _widened(normals)
     if normals is not None:
         _finite_rows(normals, "normal")
     uv = getattr(kwargs.get("visual"), "uv", None)
-    uvs = None if uv is None else np.asarray(uv, dtype=np.float64)
+    uvs = None if uv is None else _widened(uv)
     if uvs is not None:
         _finite_rows(uvs, "texture coordinate")
     notes = []
@@ -551,7 +561,7 @@ class _Gltf:
                 or start < 0 or end > len(buffer) or (count and start + (count - 1) * stride + element > end)):
             raise MeshFileError(f"{label} lies outside its buffer view")
         raw = np.ndarray((count, width), dtype=dtype, buffer=buffer, offset=start, strides=(stride, dtype.itemsize))
-        out = raw.astype(np.float64)
+        out = _widened(raw)
         if dtype.kind in "iu" and acc.get("normalized", False):
             top = float(np.iinfo(dtype).max)
             out = np.maximum(out / top, -1.0)

@@ -249,6 +249,9 @@ CLI_CASES = {
     "nan.stl": (OTHER_ERRORS["nan.stl"][0].encode(), "line 6: vertex is not finite: [nan, 1.0, 0.0]"),
     "nanbin.stl": (OTHER_ERRORS["nanbin.stl"][0], "vertex 2 is not finite: [nan, 1.0, 0.0]"),
     "nan.glb": (_triangle(**GLTF_ERRORS["nan matrix"][0]), "glTF nodes[0] has a transform that is not finite"),
+    # A signalling NaN (0x7f800001) warns "invalid value" when widened to float64.
+    "snan.stl": (OTHER_ERRORS["nanbin.stl"][0].replace(np.float32(np.nan).tobytes(), b"\x01\x00\x80\x7f"),
+                 "vertex 2 is not finite: [nan, 1.0, 0.0]"),
 }
 
 
