@@ -34,7 +34,6 @@ formats reads as the same arrays:
 from __future__ import annotations
 
 import base64
-import io
 import json
 import os
 import re
@@ -441,36 +440,178 @@ def _read_stl(data: bytes) -> MeshData:
 
 
 # --------------------------------------------------------------------------
-# PLY (parsed by trimesh, without materials; what it returns is checked here)
+# PLY (ASCII, binary little- and big-endian)
+
+_PLY_TYPES = {"char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short": "i2", "int16": "i2",
+              "ushort": "u2", "uint16": "u2", "int": "i4", "int32": "i4", "uint": "u4", "uint32": "u4",
+              "float": "f4", "float32": "f4", "double": "f8", "float64": "f8"}
+_PLY_FORMATS = {"ascii": None, "binary_little_endian": "<", "binary_big_endian": ">"}
+_PLY_UVS = (("s", "t"), ("u", "v"), ("texture_u", "texture_v"), ("texture_s", "texture_t"))
+
+
+def _ply_header(data: bytes):
+    """(byte order or None for ASCII, [(name, count, [(property, type, count type or None)])], body offset, lines)."""
+    end = data.find(b"end_header")
+    if not data.startswith(b"ply") or end < 0:
+        raise MeshFileError("no PLY header ('ply' ... 'end_header')")
+    newline = data.find(b"\n", end)
+    body = len(data) if newline < 0 else newline + 1
+    lines = data[:end].decode("ascii", errors="replace").splitlines()
+    order, elements = "missing", []
+    for number, line in enumerate(lines[1:], start=2):
+        t = line.split()
+        if not t or t[0] in ("comment", "obj_info"):
+            continue
+        if t[0] == "format" and len(t) == 3 and t[1] in _PLY_FORMATS:
+            order = _PLY_FORMATS[t[1]]
+        elif t[0] == "element" and len(t) == 3 and _INT.fullmatch(t[2]) and int(t[2]) >= 0:
+            elements.append((t[1], int(t[2]), []))
+        elif t[0] == "property" and elements and (
+                (len(t) == 3 and t[1] in _PLY_TYPES)
+                or (len(t) == 5 and t[1] == "list" and t[2] in _PLY_TYPES and t[3] in _PLY_TYPES)):
+            kind = (t[1], None) if len(t) == 3 else (t[3], t[2])
+            elements[-1][2].append((t[-1], _PLY_TYPES[kind[0]], kind[1] and _PLY_TYPES[kind[1]]))
+        else:
+            raise MeshFileError(f"line {number}: unknown PLY header line {line.strip()!r}")
+    if order == "missing":
+        raise MeshFileError("has no PLY 'format' line (ascii, binary_little_endian or binary_big_endian)")
+    return order, elements, body, len(lines) + 1
+
+
+def _ply_ascii(text_rows: list, first_line: int, name: str, count: int, props: list) -> dict:
+    """One element's rows (one per line) -> {property: (count,) array, or list of arrays for lists}."""
+    if len(text_rows) < count:
+        raise MeshFileError(f"ends after {len(text_rows)} of its {count} '{name}' rows")
+    out: dict = {p[0]: [] for p in props}
+    for row, line in enumerate(text_rows[:count]):
+        tokens, at, number = line.split(), 0, first_line + row
+        if not _NUMBER_RUN.fullmatch(" ".join(tokens)):
+            raise MeshFileError(f"line {number}: '{name}' row needs numbers, got {line.strip()!r}")
+        for prop, kind, count_kind in props:
+            if count_kind is None:
+                values, at = tokens[at:at + 1], at + 1
+            else:
+                k = tokens[at] if at < len(tokens) else "-1"
+                if not _INT.fullmatch(k) or int(k) < 0:
+                    raise MeshFileError(f"line {number}: '{name}' list '{prop}' needs a count, got {k!r}")
+                values, at = tokens[at + 1:at + 1 + int(k)], at + 1 + int(k)
+            if at > len(tokens) or (kind[0] in "iu" and not all(_INT.fullmatch(v) for v in values)):
+                raise MeshFileError(f"line {number}: '{name}' row does not match its properties in the header")
+            out[prop].append(np.array(values, dtype=np.float64 if kind[0] == "f" else np.int64))
+        if at != len(tokens):
+            raise MeshFileError(f"line {number}: '{name}' row has {len(tokens) - at} numbers more than its properties")
+    return {p[0]: (out[p[0]] if p[2] else np.concatenate(out[p[0]]) if count else np.zeros(0)) for p in props}
+
+
+def _ply_binary(data: bytes, offset: int, order: str, name: str, count: int, props: list) -> tuple[dict, int]:
+    """One element's rows from ``offset`` -> ({property: array or list of arrays}, offset after them)."""
+    # Fast path: every row laid out as the first (all triangles, say): one structured read, then checked.
+    fields, at = [], offset
+    for prop, kind, count_kind in props:
+        k = None
+        if count_kind:
+            if at + np.dtype(count_kind).itemsize > len(data):
+                break
+            k = int(np.frombuffer(data, order + count_kind, 1, at)[0])
+            fields.append((f"{prop} count", order + count_kind))
+            at += np.dtype(count_kind).itemsize
+        fields.append((prop, order + kind, (k,)) if k is not None else (prop, order + kind))
+        at += np.dtype(kind).itemsize * (1 if k is None else k)
+    else:
+        dtype = np.dtype(fields)
+        if count * dtype.itemsize <= len(data) - offset:
+            rows = np.frombuffer(data, dtype, count, offset)
+            if all(np.all(rows[f"{p[0]} count"] == rows.dtype[p[0]].shape[0]) for p in props if p[2]):
+                end = offset + count * dtype.itemsize
+                return {p[0]: (list(rows[p[0]]) if p[2] else rows[p[0]]) for p in props}, end
+        elif not any(p[2] for p in props):
+            raise MeshFileError(f"ends inside its {count} '{name}' rows")
+    out: dict = {p[0]: [] for p in props}
+    for row in range(count):
+        for prop, kind, count_kind in props:
+            size = np.dtype(kind).itemsize
+            k = 1
+            if count_kind:
+                if offset + np.dtype(count_kind).itemsize > len(data):
+                    raise MeshFileError(f"ends inside '{name}' row {row} of {count}")
+                k = int(np.frombuffer(data, order + count_kind, 1, offset)[0])
+                offset += np.dtype(count_kind).itemsize
+                if k < 0:
+                    raise MeshFileError(f"'{name}' row {row}: list '{prop}' has a negative count")
+            if offset + k * size > len(data):
+                raise MeshFileError(f"ends inside '{name}' row {row} of {count}")
+            out[prop].append(np.frombuffer(data, order + kind, k, offset))
+            offset += k * size
+    return {p[0]: (out[p[0]] if p[2] else np.concatenate(out[p[0]]) if count else np.zeros(0)) for p in props}, offset
+
 
 def _read_ply(data: bytes) -> MeshData:
-    from trimesh.exchange.ply import load_ply
-
-    kwargs = load_ply(io.BytesIO(data), skip_materials=True)
-    if "vertices" not in kwargs or "faces" not in kwargs:
-        raise MeshFileError("has no faces")
-    vertices = _widened(kwargs["vertices"])
-    faces = np.asarray(kwargs["faces"])
-    if faces.ndim != 2 or faces.shape[1] != 3 or faces.dtype.kind not in "iu" or not len(faces):
-        raise MeshFileError("has faces that are not lists of vertex indices")
-    if faces.min() < 0 or faces.max() >= len(vertices):
-        raise MeshFileError(f"has face indices outside [0, {len(vertices)})")
+    order, elements, body, header_lines = _ply_header(data)
+    values, notes = {}, []
+    if order is None:
+        rows = data[body:].decode("ascii", errors="replace").splitlines()
+        at = 0
+        for name, count, props in elements:
+            values[name] = _ply_ascii(rows[at:at + count], header_lines + 1 + at, name, count, props)
+            at += count
+    else:
+        at = body
+        for name, count, props in elements:
+            values[name], at = _ply_binary(data, at, order, name, count, props)
+    if "vertex" not in values or not {"x", "y", "z"} <= set(values["vertex"]):
+        raise MeshFileError("has no 'vertex' element with properties x, y, z")
+    if "face" not in values:
+        raise MeshFileError("has no 'face' element")
+    vertex, face = values["vertex"], values["face"]
+    column = lambda names: _widened(np.column_stack([vertex[n] for n in names]))  # noqa: E731
+    vertices = column("xyz")
     _finite_rows(vertices, "vertex")
-    normals = kwargs.get("vertex_normals")
-    normals = None if normals is None else _widened(normals)
-    if normals is not None:
-        _finite_rows(normals, "normal")
-    uv = getattr(kwargs.get("visual"), "uv", None)
-    uvs = None if uv is None else _widened(uv)
-    if uvs is not None:
-        _finite_rows(uvs, "texture coordinate")
-    notes = []
-    if kwargs.get("entities") is not None or "edges" in kwargs:
-        notes.append("its edges are ignored (only faces are rendered)")
-    for key in ("vertex_colors", "face_colors"):
-        if kwargs.get(key) is not None:
-            notes.append(f"its {key.replace('_', ' ').replace('colors', 'colours')} are ignored")
-    return MeshData(vertices, faces.astype(np.int64), normals, uvs, tuple(notes))
+    normals = column(("nx", "ny", "nz")) if {"nx", "ny", "nz"} <= set(vertex) else None
+    uv_names = next((pair for pair in _PLY_UVS if set(pair) <= set(vertex)), ())
+    uvs = column(uv_names) if uv_names else None
+    for what, table in (("normal", normals), ("texture coordinate", uvs)):
+        if table is not None:
+            _finite_rows(table, what)
+    index_name = next((n for n in ("vertex_indices", "vertex_index") if n in face), None)
+    if index_name is None or not isinstance(face[index_name], list):
+        raise MeshFileError("has no face list property 'vertex_indices'")
+    polygons = [np.asarray(p, dtype=np.int64) for p in face[index_name]]
+    sizes = np.fromiter(map(len, polygons), dtype=np.int64, count=len(polygons))
+    if not len(polygons):
+        raise MeshFileError("has no faces")
+    if sizes.min() < 3:
+        raise MeshFileError(f"face {int(np.argmax(sizes < 3))} has {sizes.min()} corners; a face needs at least 3")
+    flat = np.concatenate(polygons)
+    if flat.min() < 0 or flat.max() >= len(vertices):
+        raise MeshFileError(f"has face indices outside [0, {len(vertices)})")
+    start = np.cumsum(sizes) - sizes
+    polygon = np.repeat(np.arange(len(sizes)), sizes - 2)
+    step = np.arange(len(polygon)) - np.repeat(np.cumsum(sizes - 2) - (sizes - 2), sizes - 2) + 1
+    triangles = np.stack([start[polygon], start[polygon] + step, start[polygon] + step + 1], axis=1)
+    faces = flat[triangles]
+    used = {"x", "y", "z", *uv_names} | ({"nx", "ny", "nz"} if normals is not None else set())
+    if "texcoord" in face:  # per-corner UVs (2 numbers a corner): corners with equal UVs share a vertex
+        corner_uvs = [np.asarray(t, dtype=np.float64) for t in face["texcoord"]]
+        if any(len(t) != 2 * k for t, k in zip(corner_uvs, sizes)):
+            raise MeshFileError("has a face whose 'texcoord' list is not 2 numbers per corner")
+        table = _widened(np.concatenate(corner_uvs).reshape(-1, 2))
+        _finite_rows(table, "texture coordinate")
+        if uvs is not None:
+            notes.append("its per-vertex texture coordinates are not used: the faces' texcoord lists are")
+        table, uv_index = np.unique(table, axis=0, return_inverse=True)
+        corners = np.stack([flat, uv_index.reshape(-1), flat if normals is not None else np.full_like(flat, -1)], 1)
+        vertices, faces, normals, uvs = _corner_vertices(
+            corners[triangles], vertices, table, normals if normals is not None else np.zeros((0, 3)))
+    unused = sorted(set(vertex) - used)
+    if unused:
+        notes.append(f"its vertex properties {', '.join(unused)} are not used")
+    extra = sorted(set(face) - {index_name, "texcoord"})
+    if extra:
+        notes.append(f"its face properties {', '.join(extra)} are not used")
+    others = [name for name in values if name not in ("vertex", "face")]
+    if others:
+        notes.append(f"its elements {', '.join(others)} are ignored (only faces are rendered)")
+    return MeshData(vertices, faces, normals, uvs, tuple(notes))
 
 
 # --------------------------------------------------------------------------

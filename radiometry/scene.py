@@ -1315,8 +1315,9 @@ def _load_mesh_file(path: Path, text: str, at: KeyPath) -> MeshData:
     try:
         data = read_mesh(path)
     except MeshFileError as exc:
-        raise at.error(f"mesh file {name} {exc}" if str(exc).startswith(("is ", "has ", "requires ", "announces ", "ends "))
-                       else f"mesh file {name}: {exc}") from exc
+        # Messages about the whole file start with their verb ("has no faces"), the others with where.
+        whole = str(exc).startswith(("is ", "has ", "requires ", "announces ", "ends "))
+        raise at.error(f"mesh file {name} {exc}" if whole else f"cannot read mesh file {name}: {exc}") from exc
     except OSError as exc:
         raise at.error(f"cannot read mesh file {name}: {exc.strerror or exc}") from exc
     except Exception as exc:  # noqa: BLE001 - trimesh's PLY parser raises whatever its steps raise

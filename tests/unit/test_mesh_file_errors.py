@@ -73,7 +73,8 @@ OBJ_ERRORS = {
 @pytest.mark.parametrize("case", sorted(OBJ_ERRORS))
 def test_obj_errors_name_file_and_line(case, tmp_path):
     text, message = OBJ_ERRORS[case]
-    with pytest.raises(SceneError, match=r"scene\.toml: objects\[0\]\.mesh: mesh file 'bad\.obj'.*" + message):
+    where = r"scene\.toml: objects\[0\]\.mesh: (cannot read )?mesh file 'bad\.obj'.*"
+    with pytest.raises(SceneError, match=where + message):
         _load(tmp_path, "bad.obj", text)
 
 
@@ -104,6 +105,8 @@ def test_obj_notes_name_the_object(tmp_path):
     assert len(obj.faces) == 1
 
 
+_PLY = ("ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\nproperty float z\n"
+        "element face {n}\nproperty list uchar int vertex_indices\nend_header\n")
 OTHER_ERRORS = {
     "off.off": ("OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 3\n", r"line 6: face index out of range \[0, 3\)"),
     "off2.off": ("OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n2 0 1\n", r"line 6: a face needs at least 3 corners"),
@@ -112,6 +115,10 @@ OTHER_ERRORS = {
                 "endloop\nendfacet\nendsolid x\n", r"line 6: vertex is not finite"),
     "four.stl": ("solid x\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 1 0 0\nvertex 0 1 0\nvertex 1 1 0\n"
                  "endloop\nendfacet\nendsolid x\n", r"line 8: a facet needs 3 vertices, got 4"),
+    "two.ply": (_PLY.format(n=2) + "0 0 0\n1 0 0\n1 1 0\n0 1 0\n3 0 1 2\n2 0 1\n",
+                r"face 1 has 2 corners; a face needs at least 3"),
+    "short.ply": (_PLY.format(n=1) + "0 0 0\n1 0 0\n1 1 0\n0 1 0\n3 0 1\n",
+                  r"line 14: 'face' row does not match its properties in the header"),
     "nanbin.stl": (b"\0" * 80 + struct.pack("<I", 1) + np.array([0, 0, 1, 0, 0, 0, 1, 0, 0, np.nan, 1, 0], "<f4")
                    .tobytes() + b"\0\0", r"vertex 2 is not finite"),
 }
@@ -120,7 +127,7 @@ OTHER_ERRORS = {
 @pytest.mark.parametrize("name", sorted(OTHER_ERRORS))
 def test_other_format_errors(name, tmp_path):
     data, message = OTHER_ERRORS[name]
-    with pytest.raises(SceneError, match=rf"objects\[0\]\.mesh: mesh file '{name}'.*" + message):
+    with pytest.raises(SceneError, match=rf"objects\[0\]\.mesh: (cannot read )?mesh file '{name}'.*" + message):
         _load(tmp_path, name, data)
 
 
@@ -268,7 +275,8 @@ def test_cli_shows_one_line_and_no_library_noise(name, tmp_path):
                           text=True, timeout=120)
     assert done.returncode == 2
     assert done.stderr.splitlines() == [
-        f"radiometry render: error: scene.toml: objects[0].mesh: mesh file '{name}': {message}"], done.stderr
+        f"radiometry render: error: scene.toml: objects[0].mesh: cannot read mesh file '{name}': {message}",
+    ], done.stderr
 
 
 def test_gltf_transforms_that_overflow_are_one_error(tmp_path):
@@ -284,3 +292,15 @@ def test_gltf_transforms_that_overflow_are_one_error(tmp_path):
     obj = _load(tmp_path, "big1.glb", _glb(doc, data[28 + struct.unpack_from("<I", data, 12)[0]:])).objects[0]
     np.testing.assert_allclose(obj.vertex_normals, NORMALS / np.linalg.norm(NORMALS, axis=1, keepdims=True),
                                rtol=1e-7)
+
+
+def test_ply_per_corner_uvs_and_notes(tmp_path):
+    """Per-face texcoord lists: corners with equal UVs are one vertex; unused properties are noted."""
+    head = _PLY.format(n=2).replace("vertex_indices\n", "vertex_indices\nproperty list uchar float texcoord\n")
+    head = head.replace("property float z\n", "property float z\nproperty uchar red\n")
+    text = head + "0 0 0 9\n1 0 0 9\n1 1 0 9\n0 1 0 9\n3 0 1 2 6 0 0 1 0 1 1\n3 0 2 3 6 0 0 0.9 1 0.5 1\n"
+    notes, obj = _notes(tmp_path, "uv.ply", text)
+    assert any("vertex properties red are not used" in n for n in notes), notes
+    # Vertex 2 has UV (1, 1) in one face and (0.9, 1) in the other: two vertices, sorted by (vertex, UV).
+    np.testing.assert_array_equal(obj.vertices[:, :2], [[0, 0], [1, 0], [1, 1], [1, 1], [0, 1]])
+    np.testing.assert_array_equal(obj.faces, [[0, 1, 3], [0, 2, 4]])
