@@ -1,7 +1,8 @@
 """Mesh files -> the arrays shading needs: positions, triangles, normals, UVs.
 
 :func:`read_mesh` reads an OBJ, PLY, STL, OFF, glTF or GLB file and returns a
-:class:`MeshData`; nothing else is read. Materials, textures, colours and
+:class:`MeshData`; the parsers are the lab's own (trimesh's resolve side
+files and repair what they read), and nothing else is read. Materials, textures, colours and
 every other side file a format can name are never opened (the scene's
 ``[materials]`` give the reflectance); the only other files opened are a
 glTF's external buffers, and only as regular files in the glTF's folder.
@@ -17,8 +18,8 @@ not having normals or UVs, free-form geometry, glTF extensions a file
 requires); anything a file holds that shading does not use (materials,
 colours, lines and points, further UV sets, glTF tangents, skins, morph
 targets, smoothing groups, STL facet normals that disagree with the winding)
-is listed in :attr:`MeshData.notes`, for the caller to show. OBJ and OFF
-errors name the line. Interrupts are never caught.
+is listed in :attr:`MeshData.notes`, for the caller to show. Errors in OBJ,
+OFF, ASCII STL and ASCII PLY rows name the line. Interrupts are never caught.
 
 Conventions shared by every format, so that one mesh saved in several
 formats reads as the same arrays:
