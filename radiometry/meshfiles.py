@@ -204,17 +204,29 @@ def _integers(tokens: list, line: int, what: str) -> list:
 def _table(statements: list, lines: list, keyword: str, counts: tuple, width: int) -> np.ndarray:
     """The first ``width`` numbers of every statement -> ``(n, width)`` float64.
 
-    One regular-expression pass checks all the numbers at once; only when it
-    fails are the statements checked one by one, to name the first bad line.
+    All numbers are converted at once; only when that fails are the
+    statements checked one by one, to name the first bad line.
     """
     if not statements:
         return np.zeros((0, width))
     sizes = np.fromiter(map(len, statements), dtype=np.int64, count=len(statements))
-    flat = [t for row in statements for t in (row + ["0", "0"])[:width]]  # vt's v defaults to 0
-    if not (np.isin(sizes, counts).all() and _NUMBER_RUN.fullmatch(" ".join(flat))):
+    tokens = [t for row in statements for t in row]
+    text = " ".join(tokens)
+    # float() reads exactly the ASCII numbers _FLOAT allows, once other scripts' digits and _ are excluded.
+    every = None
+    if np.isin(sizes, counts).all() and text.isascii() and "_" not in text:
+        try:
+            every = np.array(tokens, dtype=np.float64)
+        except ValueError:
+            pass
+    if every is None:
         for row, line in zip(statements, lines):
             _numbers(row, line, keyword, counts)
-    values = np.array(flat, dtype=np.float64).reshape(-1, width)
+    if np.all(sizes == width):
+        values = every.reshape(-1, width)
+    else:  # vt's v defaults to 0; v's colours or weight are dropped (and noted)
+        values = np.array([t for row in statements for t in (row + ["0", "0"])[:width]], dtype=np.float64)
+        values = values.reshape(-1, width)
     _finite_rows(values, {"v": "vertex", "vt": "texture coordinate", "vn": "normal"}[keyword], lines)
     return values
 

@@ -131,7 +131,7 @@ class SceneError(ValueError):
 
 
 class SceneWarning(UserWarning):
-    """A scene was built, but something in it was repaired."""
+    """A scene was built, but something in it was repaired, or a mesh file held something it does not use."""
 
 
 # --------------------------------------------------------------------------
@@ -1479,7 +1479,8 @@ def parse_scene(doc: dict, *, base_dir: Path, source: str = "<scene>") -> Scene:
     Warns
     -----
     SceneWarning
-        When a mesh needed repairs (zero-length vertex normals).
+        When a mesh needed repairs (zero-length vertex normals), or a mesh
+        file holds what shading does not use (materials, colours, lines...).
     """
     return _parse(doc, KeyPath(source, Path(base_dir)), None)
 
