@@ -34,6 +34,9 @@ from experiments.runner import derive_seed
 
 NAME = "attenuation"
 DESCRIPTION = "inverse-square vs heuristic 1/(a + b d + c d²) point-light attenuation on a long Lambert floor"
+# Text that prints shade()'s rounding-level error against the closed form (~1e-16: it can move by its own
+# size under another C library; the floats stay within the absolute tolerance, experiments.reproducibility).
+ROUNDING_ERROR_PATHS = ("/summary", "/headline/max |shade/closed form − 1|")
 
 #: (label, attenuation as the scene file writes it)
 MODELS = (
@@ -364,3 +367,14 @@ def run(ctx) -> dict:
                                    "replicates": r},
         "line": line,
     }
+
+
+def findings(record: dict, timings: dict) -> str:
+    """One sentence of what the run found, formatted from its ``results.json`` record (``timings`` unused)."""
+    res = record["results"]
+    shade = max(m["shade_max_rel_error"] for m in res["line"]["models"].values())
+    same = res["heuristic_001_vs_inverse_square_max_abs"]
+    gap = max(same["line"], same["image"])
+    identical = "exactly" if gap == 0 else f"to {gap:.1g}"
+    return (f"the library matches kd/π I f_att(d) cos θ to {shade:.1g} (relative) along the floor; (a, b, c) = "
+            f"(0, 0, 1) equals the inverse square law {identical}")

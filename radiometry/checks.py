@@ -58,6 +58,7 @@ import numpy as np
 
 from .brdfs import BRDF, MODELS, SAMPLE_DIMS, Flags, make_brdf
 from .chi2 import _cell_integrals, chi2_directions, sidak
+from .coverage import warn_unseen_lobe, warn_unseen_lobe_mean
 from .frames import Frame, dot, reflect, spherical_direction
 from .samplers import KINDS, as_generator, points
 from .validation import as_directions, check_range
@@ -485,16 +486,19 @@ def _estimates(brdf: BRDF, w: np.ndarray, u: np.ndarray, estimator: str, inciden
     if estimator == "brdf" or brdf.is_delta:
         s = brdf.sample(w, u)
         ok = s.pdf > 0
+        # Delta lobes are reciprocal, so the weight is R(w) as well as ρ(w). That holds for
+        # delta samples of a model that is not delta as well (Ward below α = 1e-10): eval at
+        # their wi cannot see the lobe they come from.
+        x = s.weight
         if incident and not brdf.is_delta:
             # R(w) = ∫ f(x, w) cos θx dx, importance sampled with the density
             # pdf(w, ·) of sample(w): the model's own lobe shape, any argument order.
             cos_x = s.wi[..., 2]
             scale = np.where(ok, np.maximum(cos_x, 0.0) / np.where(ok, s.pdf, 1.0), 0.0)
             f = brdf.eval(s.wi, w)
-            x = f * (scale[:, None] if np.ndim(f) == 2 else scale)
-        else:
-            # Delta lobes are reciprocal, so the weight is R(w) as well as ρ(w).
-            x = s.weight
+            f = f * (scale[:, None] if np.ndim(f) == 2 else scale)
+            delta = np.asarray(s.delta, dtype=bool)
+            x = np.where(delta[:, None] if np.ndim(f) == 2 else delta, x, f)
         ok = ok[:, None] if np.ndim(x) == 2 else ok
         return _as_columns(np.where(ok, x, 0.0))
     if estimator == "uniform":
@@ -585,6 +589,14 @@ def albedo(
         ``(M,)`` or ``(M, 3)``. Delta models take one exact sample
         (whatever the estimator: eval cannot see a delta lobe), stderr 0.
 
+    Warns
+    -----
+    radiometry.coverage.UnseenLobeWarning
+        When the uniform or cosine estimator is expected to put fewer than
+        :data:`radiometry.coverage.MIN_LOBE_HITS` samples in the model's
+        lobe at some direction: the estimate and its standard error are then
+        not to be trusted.
+
     References
     ----------
     Pharr, Jakob, Humphreys, pbrt-v4 ``bsdfs_test.cpp`` (energy tests);
@@ -595,6 +607,7 @@ def albedo(
     if w.ndim not in (1, 2):
         raise ValueError(f"wo must have shape (3,) or (M, 3), got shape {w.shape}")
     rows = w.reshape(-1, 3)
+    warn_unseen_lobe(brdf, rows, estimator, samples, what="reflectance R(w)" if incident else "albedo ρ(wo)")
     fresh = not isinstance(seed, np.random.Generator)
     shared = None if fresh else seed
     means, errs = [], []
@@ -646,8 +659,15 @@ def hemispherical_albedo(
     -------
     AlbedoResult
         Scalar or ``(3,)`` albedo and stderr.
+
+    Warns
+    -----
+    radiometry.coverage.UnseenLobeWarning
+        As :func:`albedo`, with the lobe hits averaged over wo
+        (:func:`radiometry.coverage.mean_lobe_hits`).
     """
     samples, chunk = _validate_estimation(estimator, sampler, samples, chunk)
+    warn_unseen_lobe_mean(brdf, estimator, samples, what="hemispherical albedo")
 
     def draw(m, rng):
         u_wo, u = _estimator_points(sampler, m, 2, estimator, brdf, rng)
@@ -1159,11 +1179,19 @@ def _chi2_on_partition(brdf, w, *, n, n_cos, n_phi, alpha, n_tests, rng, figure_
     """
     def draw(u):
         s = brdf.sample(np.broadcast_to(w, (len(u), 3)), u)
-        return s.wi, (s.pdf > 0) & ~np.asarray(s.delta, dtype=bool)
+        delta = np.asarray(s.delta, dtype=bool)
+        return s.wi, (s.pdf > 0) & ~delta, delta
 
-    pilot, ok = draw(points("independent", _CHI2_PILOT, SAMPLE_DIMS, rng))
+    pilot, ok, delta = draw(points("independent", _CHI2_PILOT, SAMPLE_DIMS, rng))
+    if np.any(delta):
+        # A lobe drawn as a delta (Ward below α = 1e-10) has no density the cells could integrate.
+        return None, "some samples are delta samples (a lobe narrower than float64 resolves): no density to test", \
+            None, False
     pilot = pilot[ok & (pilot[:, 2] >= 0)]
-    peak = float(np.max(brdf.pdf(np.broadcast_to(w, pilot.shape), pilot))) if len(pilot) else 0.0
+    if not len(pilot):
+        # Cells with no expected and no observed counts would pass a test that saw nothing.
+        return None, f"no valid sample in {_CHI2_PILOT} pilot draws: nothing to test", None, False
+    peak = float(np.max(brdf.pdf(np.broadcast_to(w, pilot.shape), pilot)))
     if peak > _CHI2_MAX_PEAK:
         return None, (f"lobe too sharp for the cell quadrature: pdf peak {peak:.2g}/sr > {_CHI2_MAX_PEAK:.0e}/sr"), None, False
     grid = _EquiprobableMap(pilot, n_cos, n_phi)
@@ -1175,7 +1203,7 @@ def _chi2_on_partition(brdf, w, *, n, n_cos, n_phi, alpha, n_tests, rng, figure_
 
     def sample(u):
         nonlocal below
-        wi, valid = draw(u)
+        wi, valid, _ = draw(u)
         under = valid & (wi[:, 2] < 0)
         below += int(np.count_nonzero(under))
         return grid.forward(wi), valid & ~under

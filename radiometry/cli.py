@@ -251,7 +251,7 @@ def _add_scene_verbs(sub) -> None:
     p.add_argument("--wo", help="direction toward the viewer X,Y,Z (default: toward the camera)")
     p.add_argument("--toward-camera", action="store_true", help="view from the scene camera")
     p.add_argument("--material", help="material name (default: the first)")
-    p.add_argument("--samples", type=int, default=65536, help="hemisphere samples (default 65536)")
+    p.add_argument("--samples", type=int, help="hemisphere samples (default 65536; an exact estimate takes 1)")
     estimation(p)
     p.set_defaults(func=_cmd_probe)
 
@@ -325,14 +325,23 @@ def _cmd_gonio(args) -> int:
 def _cmd_fit(args) -> int:
     from pathlib import Path
 
-    from .fit import FitModel, fit
+    import warnings
+
+    from .fit import FitModel, MisspecificationWarning, fit
     from .io import write_json
     from .measurements import read_csv
 
     _check_writable(args.out, "--out", folder=True)
     table = read_csv(args.data)
     model = FitModel(args.model, fit=args.fit, fixed=_parse_fix(args.fix))
-    result = fit(table, model, walkers=args.walkers, steps=args.steps, seed=args.seed, progress=args.progress)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", MisspecificationWarning)  # printed below as one line
+        result = fit(table, model, walkers=args.walkers, steps=args.steps, seed=args.seed, progress=args.progress)
+    gof = result.goodness_of_fit
+    for note in model.held_notes() + model.notes + ([gof["note"]] if gof["note"] else []):
+        print(f"radiometry fit: note: {note}", file=sys.stderr)
+    if gof["misspecified"]:
+        print(f"radiometry fit: warning: {gof['warning']}", file=sys.stderr)
     out = Path(args.out)
     summary = result.to_dict()
     summary["data"] = str(args.data)
@@ -349,6 +358,8 @@ def _cmd_fit(args) -> int:
         print(f"{result.likelihood} likelihood, {c['n_data']} rows: WAIC {c['waic']:.2f} ± {c['waic_se']:.2f}, "
               f"BIC {c['bic']:.2f}; acceptance {d['acceptance_mean']:.2f}, chain {d['chain_over_tau']:.0f} τ"
               f"{'' if d['converged'] else ' (NOT converged)'}")
+        print(f"goodness of fit: chi2/dof {gof['chi2_per_dof']:.3g} over {gof['dof']} dof at the optimum, "
+              f"posterior predictive p {gof['ppc_p_value']:.3g}{' (MISSPECIFIED)' if gof['misspecified'] else ''}")
         print(f"wrote {out / 'fit.json'}, {out / 'corner.png'}, {out / 'predictive.png'}")
     return 0
 
@@ -434,6 +445,30 @@ def _parse_count(text: str, what: str) -> int:
     return int(value)
 
 
+def _with_notes(verb: str, call):
+    """``call()``, its UnseenLobeWarnings printed on stderr as one line each and returned as notes for --json.
+
+    Returns
+    -------
+    result, notes : whatever ``call`` returns, list of str
+    """
+    import warnings
+
+    from .coverage import UnseenLobeWarning
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", UnseenLobeWarning)
+        result = call()
+    notes = []
+    for w in caught:
+        if not issubclass(w.category, UnseenLobeWarning):
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+            continue
+        notes.append(str(w.message))
+        print(f"radiometry {verb}: warning: {w.message}", file=sys.stderr)
+    return result, notes
+
+
 def _cmd_albedo(args) -> int:
     import numpy as np
     from tqdm import tqdm
@@ -450,10 +485,11 @@ def _cmd_albedo(args) -> int:
     brdf = make_brdf(args.model, **parse_params(args.param))
     wo = spherical_direction(np.radians(theta), np.radians(phi))
     with tqdm(total=samples, unit="samples", leave=False, disable=not sys.stderr.isatty()) as bar:
-        result = albedo(brdf, wo, samples=samples, estimator=args.estimator, sampler=args.sampler,
-                        seed=args.seed, incident=args.incident, progress=bar.update)
+        result, notes = _with_notes("albedo", lambda: albedo(
+            brdf, wo, samples=samples, estimator=args.estimator, sampler=args.sampler,
+            seed=args.seed, incident=args.incident, progress=bar.update))
     if args.json:
-        _print_json(result.to_dict())
+        _print_json({**result.to_dict(), "notes": notes})
         return 0
     a, e = np.atleast_1d(result.albedo), np.atleast_1d(result.stderr)
     value = ", ".join(f"{x:.6g} ± {s:.2g}" for x, s in zip(a, e))
@@ -542,8 +578,12 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     """Entry point of the ``radiometry`` console script."""
     from .allocator import retain_freed_memory
+    from .cpu_dispatch import pin_numeric_dispatch
 
     retain_freed_memory()  # renders reuse their temporaries' pages (see radiometry.allocator)
+    # Same seed, same bits on other CPUs (see radiometry.cpu_dispatch); a no-op when a caller of main()
+    # imported numpy first, as the console script never does.
+    pin_numeric_dispatch()
     try:
         parser = build_parser()  # imports most of the library: a Ctrl-C here is common
         args, extra = parser.parse_known_args(argv)
