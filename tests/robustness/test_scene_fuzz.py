@@ -256,11 +256,15 @@ def check_scene(scene) -> None:
         try:
             image = render(small, spp=2, progress=False).image
         except ValueError as exc:
-            # A clear ValueError of the ray layer, accepted: an eye more than ~1e38 scene
-            # extents away (a 1e-30 object seen from 1e9) leaves float32.
-            if "within float32 range of the scene" not in str(exc):
+            # Two clear refusals are accepted: the ray layer's, for an eye more than ~1e38
+            # scene extents away (a 1e-30 object seen from 1e9), and the range rule's, for a
+            # light whose irradiance on a surface is beyond float32 (render.check_representable).
+            if "within float32 range of the scene" in str(exc):
+                event("refused: ray origin beyond float32 range of the scene")
+            elif "the largest float32 that images are stored in" in str(exc):
+                event("refused: a light beyond float32 range")
+            else:
                 raise
-            event("refused: ray origin beyond float32 range of the scene")
             return
         assert image.shape == (3, 4, 3)
         assert np.all(np.isfinite(image)) and np.all(image >= 0.0), image
