@@ -15,18 +15,32 @@ on the same machine under the same load:
    interpolates the file's normals, as the lab's ``phong`` shading does),
    the camera becomes a ``perspective`` sensor with ``fov_axis = "y"`` and
    ``look_at``, the film a box-filtered ``hdrfilm``.
-3. **Time to error.** For each scene the wall time to reach an RMSE of 1e-2
-   and 1e-3 over the pixels fully inside one object (every sub-pixel
-   position hits the same object), against one shared reference rendered
-   by the lab's best estimator and point set; for the lab's ``auto``, the
-   lab's best, and Mitsuba. Renders double their spp from 1 until the
-   target is met (or the preset's budget is spent: then the last points are
-   extrapolated along their fitted log-log slope, and say so); the time is
-   interpolated on log-log axes. The reference is checked against
-   Mitsuba's converged image pixel by pixel (3 sigma).
-4. **Memory.** Peak RSS (``VmHWM``) and the tracemalloc peak of a render
+3. **A neutral reference and the agreement gate.** A high-spp image of the
+   lab (its best estimator and point set, in batches) and one of Mitsuba
+   (llvm when it runs, independent sampler) are compared on the pixels
+   fully inside one object (every sub-pixel position hits the same
+   object): mean ratio, z of the mean, per-pixel excess over the combined
+   noise (:func:`agreement`). A scene where they disagree is reported as a
+   failure and gets no speed figure; otherwise the reference is their
+   inverse-variance weighted mean (:func:`neutral_reference`).
+4. **Time to error, measured.** Each renderer runs an spp ladder 1, 2, 4,
+   ... until it reaches RMSE 3e-3 or the preset's time cap; the times to
+   1e-2 and 3e-3 are interpolated between measured points on log-log axes,
+   extrapolated only within 2x of the last measured spp, and otherwise
+   "not reached within N s" (:func:`time_to_error`). The lab runs ``auto``,
+   its best estimator x point set and the same estimator as Mitsuba's;
+   Mitsuba runs ``direct`` with each of its samplers (independent,
+   stratified, multijitter, orthogonal, ldsampler; the spp reported is the
+   one the sampler used) in both variants, and the lab's ``auto`` is
+   compared with the best of them (:func:`best_of`). Materials ``auto``
+   solves in closed form are listed, and such a scene's ratio is kept out
+   of the headline (:func:`scene_summary`).
+5. **Cold start.** The first render in a fresh process with an empty numba
+   cache, with a filled one, and warm; the CLI's time to its first output
+   (:func:`cold_start`).
+6. **Memory.** Peak RSS (``VmHWM``) and the tracemalloc peak of a render
    in a fresh subprocess, at two sample counts.
-5. **Profile.** Where the lab's render spends its time (cProfile, one ray
+7. **Profile.** Where the lab's render spends its time (cProfile, one ray
    thread so that every call is seen), by module and by phase.
 
 Conventions found (and enforced here)
@@ -82,14 +96,19 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["Preset", "QUICK", "FULL", "SCENES", "run", "prepare", "interior_mask", "rmse", "time_to_error",
-           "mitsuba_status", "MitsubaExport", "envmap_probe", "format_summary"]
+           "describe_time", "best_of", "agreement", "neutral_reference", "closed_forms", "scene_summary",
+           "cold_start", "mitsuba_status", "MitsubaExport", "MITSUBA_SAMPLERS", "envmap_probe", "format_summary"]
 
 SCENE_DIR = Path(__file__).resolve().parent / "scenes"
 #: The shipped scenes of the benchmark (``experiments/scenes/<name>.toml``).
 SCENES = ("lambert_dome", "ggx_dome", "envmap_sun", "ggx_point_occluder")
 #: RMSE targets, in the scenes' radiance units.
-TARGETS = (1e-2, 1e-3)
+TARGETS = (1e-2, 3e-3)
 VARIANTS = ("scalar_rgb", "llvm_ad_rgb")
+#: Mitsuba 3's samplers. Every one but ``independent`` rounds the sample count (stratified and ldsampler to a
+#: square, ldsampler also to a power of two, orthogonal to the square of a prime, multijitter to a product of
+#: two near-equal factors); the spp reported is the one Mitsuba's sampler used, read back after each render.
+MITSUBA_SAMPLERS = ("independent", "stratified", "multijitter", "orthogonal", "ldsampler")
 # Seeds: the reference and the converged Mitsuba image never share a seed
 # with a measured render.
 _SEED_CURVE, _SEED_RATE, _SEED_REF, _SEED_CHECK, _SEED_SCREEN = 7, 11, 1000, 2000, 3000
@@ -181,7 +200,7 @@ class Preset:
 
 
 QUICK = Preset("quick", width=128, rate_spp=16, rate_repeats=7, screen_width=64, screen_spp=(4, 16),
-               ref_seconds=45.0, ref_batches=8, ref_max_spp=4096, check_seconds=12.0, curve_seconds=8.0,
+               ref_seconds=45.0, ref_batches=8, ref_max_spp=4096, check_seconds=12.0, curve_seconds=5.0,
                curve_max_spp=4096, envmap_upsample=4, memory_width=64, memory_spp=(128, 512, 8192),
                profile_spp=8)
 FULL = Preset("full", width=256, rate_spp=32, rate_repeats=9, screen_width=128, screen_spp=(8, 32),
@@ -563,7 +582,10 @@ class MitsubaExport:
         if not scene.render.shadows and len(scene.objects) > 1:
             self.notes.append("the scene turns shadows off; Mitsuba always traces them")
 
-    def scene_dict(self, mi, spp: int = 1) -> dict:
+    def scene_dict(self, mi, spp: int = 1, sampler: str = "independent") -> dict:
+        """Mitsuba's scene dict, with one of :data:`MITSUBA_SAMPLERS` (Mitsuba may round ``spp``)."""
+        if sampler not in MITSUBA_SAMPLERS:
+            raise ValueError(f"Mitsuba sampler {sampler!r}: expected one of {', '.join(MITSUBA_SAMPLERS)}")
         cam = self.camera
         d = {
             "type": "scene",
@@ -575,7 +597,7 @@ class MitsubaExport:
                                                            up=[float(x) for x in cam.up]),
                 "film": {"type": "hdrfilm", "width": int(cam.width), "height": int(cam.height),
                          "rfilter": {"type": "box"}, "pixel_format": "rgb"},
-                "sampler": {"type": "independent", "sample_count": int(spp)},
+                "sampler": {"type": sampler, "sample_count": int(spp)},
             },
         }
         d.update(self.spec)
@@ -588,17 +610,23 @@ def _rgb3(c):
 
 
 class MitsubaRenderer:
-    """One Mitsuba variant with the exported scene loaded."""
+    """One Mitsuba variant and sampler with the exported scene loaded.
 
-    def __init__(self, export: MitsubaExport, variant: str):
+    ``spp_used`` is the sample count of the last :meth:`render` as Mitsuba's
+    sampler rounded it (summed over the LLVM passes).
+    """
+
+    def __init__(self, export: MitsubaExport, variant: str, sampler: str = "independent"):
         import mitsuba as mi
 
         mi.set_variant(variant)
         self.mi = mi
         self.variant = variant
+        self.sampler = sampler
         self.pixels = export.camera.width * export.camera.height
+        self.spp_used = None
         t0 = time.perf_counter()
-        self.scene = mi.load_dict(export.scene_dict(mi))
+        self.scene = mi.load_dict(export.scene_dict(mi, sampler=sampler))
         self.load_seconds = time.perf_counter() - t0
 
     def render(self, spp: int, seed: int):
@@ -608,16 +636,20 @@ class MitsubaRenderer:
         per = spp
         if self.variant.startswith("llvm"):
             per = max(1, min(spp, _LLVM_PASS_SAMPLES // self.pixels))
+        sampler = self.scene.sensors()[0].sampler()
         settle()
         c0, t0 = _cpu(), time.perf_counter()
-        acc, done, p = None, 0, 0
+        acc, done, used, p = None, 0, 0, 0
         while done < spp:
             k = min(per, spp - done)
             img = np.array(mi.render(self.scene, spp=k, seed=(seed * 7919 + p) % (1 << 32)), dtype=np.float64)
-            acc = img * k if acc is None else acc + img * k
+            n = int(sampler.sample_count())  # what the sampler made of k
+            acc = img * n if acc is None else acc + img * n
             done += k
+            used += n
             p += 1
-        return acc[..., :3] / spp, time.perf_counter() - t0, _cpu() - c0
+        self.spp_used = used
+        return acc[..., :3] / used, time.perf_counter() - t0, _cpu() - c0
 
 
 # ---------------------------------------------------------------------------
@@ -780,29 +812,43 @@ def tangent_frames(scene, export: MitsubaExport, mask) -> dict | None:
 # Time to error
 
 
-def time_to_error(points: list, target: float, key: str = "rmse_corrected", floor: float = 0.0) -> dict:
-    """Wall time to reach RMSE ``target`` from a doubling-spp curve, interpolated on log-log axes.
+def time_to_error(points: list, target: float, key: str = "rmse_corrected", floor: float = 0.0,
+                  cap: float | None = None) -> dict:
+    """Wall time to reach RMSE ``target`` on a measured spp ladder, interpolated on log-log axes.
+
+    Measured, not extrapolated: a target the ladder reached is interpolated
+    between the two measured points around it. A target it did not reach
+    gets a time only when the fitted slope of the last resolved points puts
+    it within 2x of the last measured spp (``"extrapolated"``); further out
+    it is ``"not reached"`` (the slope of a Monte Carlo curve can flatten
+    over a decade: -0.82 to -0.57 on the envmap scene of issue 19, which an
+    extrapolation over that range understated 3.3x).
 
     Parameters
     ----------
     points : list of dict
-        ``{"spp", "seconds", key}`` with increasing spp.
+        ``{"spp", "seconds", key}`` with increasing spp (the ladder as measured).
     target : float
+        RMSE, in the scenes' radiance units.
     key : str
         The error to use.
     floor : float
         The smallest error the reference resolves (its own noise makes the
         corrected RMSE uncertain below it): errors below count as ``floor``,
-        and a target below ``floor`` is extrapolated from the resolved points.
+        and a target below ``floor`` is never met by a measurement.
+    cap : float, optional
+        The ladder's time cap (s), reported with ``"not reached"``; default:
+        the total time of the points.
 
     Returns
     -------
     dict
-        ``seconds`` and ``spp`` (None when not reachable), and ``how``:
+        ``seconds`` and ``spp`` (None when not reached), ``how``:
         ``"interpolated"``, ``"first point"`` (already met at the first,
-        cheapest render: an upper bound), ``"extrapolated"`` (fitted slope
-        of the last resolved points, given too) or ``"plateau"`` (the error
-        stopped falling: a bias floor, no time).
+        cheapest render: an upper bound), ``"extrapolated"`` (within 2x of
+        the last measured spp, ``slope`` given), ``"not reached"`` (with
+        ``within_seconds``, ``last_spp``, ``last_rmse`` and the fitted
+        ``slope``) or ``"plateau"`` (the error stopped falling: a bias floor).
     """
     if not len(points):
         return {"seconds": None, "spp": None, "how": "no points"}
@@ -821,51 +867,107 @@ def time_to_error(points: list, target: float, key: str = "rmse_corrected", floo
         s = math.exp(math.log(spp[i - 1]) + f * (math.log(spp[i]) - math.log(spp[i - 1])))
         sec = math.exp(math.log(t[i - 1]) + f * (math.log(t[i]) - math.log(t[i - 1])))
         return {"seconds": sec, "spp": s, "how": "interpolated"}
+    last = len(points) - 1
+    missed = {"seconds": None, "spp": None, "how": "not reached",
+              "within_seconds": float(cap if cap is not None else t.sum()), "last_spp": float(spp[last]),
+              "last_rmse": float(raw[last])}
+    if target < floor:
+        missed["below_reference_resolution"] = True
     ok = [k for k in range(len(points)) if raw[k] > max(floor, 0.0)]
-    use = [k for k in ok if spp[k] >= 2] or ok
-    use = use[-4:]
-    if len(use) < 2:
-        return {"seconds": None, "spp": None, "how": "too few points"}
+    use = ([k for k in ok if spp[k] >= 2] or ok)[-4:]
+    if len(use) < 2 or use[-1] != last:
+        return missed
     b, a = np.polyfit(np.log(spp[use]), np.log(raw[use]), 1)
     if b > -0.2:
         return {"seconds": None, "spp": None, "how": "plateau", "slope": float(b)}
     s = math.exp((math.log(target) - a) / b)
-    last = use[-1]
-    out = {"seconds": float(t[last] * s / spp[last]), "spp": s, "how": "extrapolated", "slope": float(b)}
-    # Conservative: from the last resolved point at the Monte Carlo rate spp^-1/2 (QMC slopes
-    # steeper than -1/2 at low spp need not last).
-    s_mc = spp[last] * (raw[last] / target) ** 2
-    out["seconds_at_mc_rate"] = float(t[last] * s_mc / spp[last])
-    if target < floor:
-        out["below_reference_resolution"] = True
-    return out
+    if s > 2.0 * spp[last]:
+        return dict(missed, slope=float(b))
+    return dict(missed, seconds=float(t[last] * s / spp[last]), spp=s, how="extrapolated", slope=float(b))
+
+
+def describe_time(tt: dict) -> str:
+    """One cell of a time-to-error table: ``"0.42 s"``, ``"0.9 s (extrapolated)"``, ``"not reached within 8 s"``."""
+    if tt["how"] == "not reached":
+        return f"not reached within {tt['within_seconds']:.3g} s"
+    if tt["seconds"] is None:
+        return tt["how"]
+    return f"{tt['seconds']:.3g} s" + ("" if tt["how"] == "interpolated" else f" ({tt['how']})")
 
 
 def curve(render_fn, reference, mask, ref_noise2: float, budget: float, max_spp: int, log=None, label="",
           floor: float = 0.0):
-    """Render at spp 1, 2, 4, ... and record the error against ``reference``.
+    """Render an spp ladder 1, 2, 4, ... and record the error against ``reference``.
 
     Stops when the smallest target is met (above the reference's resolution
-    ``floor``), ``max_spp`` is reached, or the next render would overrun
-    ``budget`` seconds (it takes about twice the last). ``rmse_corrected``
-    removes the reference's own noise, ``sqrt(max(rmse^2 - ref_noise^2, 0))``.
+    ``floor``), ``max_spp`` is reached, or the next render would overrun the
+    time cap ``budget`` (it takes about twice the last). ``render_fn(spp)``
+    returns ``(image, wall s, CPU s, spp used)``: Mitsuba's stratified,
+    multijitter, orthogonal and ldsampler samplers round the count, and the
+    point records the spp actually rendered (a rung whose count rounds to
+    the previous one is dropped). ``rmse_corrected`` removes the reference's
+    own noise, ``sqrt(max(rmse^2 - ref_noise^2, 0))``.
     """
     points, spent, spp = [], 0.0, 1
     while True:
-        img, sec, cpu = render_fn(spp)
+        img, sec, cpu, used = render_fn(spp)
         e = rmse(img, reference, mask)
-        points.append({"spp": spp, "seconds": sec, "cpu_seconds": cpu, "rmse": e,
-                       "rmse_corrected": math.sqrt(max(e * e - ref_noise2, 0.0))})
         spent += sec
+        if not points or used > points[-1]["spp"]:
+            points.append({"spp": int(used), "requested_spp": spp, "seconds": sec, "cpu_seconds": cpu, "rmse": e,
+                           "rmse_corrected": math.sqrt(max(e * e - ref_noise2, 0.0))})
         if (max(points[-1]["rmse_corrected"], floor) <= min(TARGETS) or spp >= max_spp
                 or spent + 2.2 * sec > budget):
             break
         spp *= 2
-    _say(log, f"    {label}: {len(points)} renders up to spp {spp}, rmse {points[-1]['rmse']:.3g}, {spent:.1f} s")
+    _say(log, f"    {label}: {len(points)} renders up to spp {points[-1]['spp']}, rmse {points[-1]['rmse']:.3g}, "
+              f"{spent:.1f} s")
     cpu_points = [dict(p, seconds=p["cpu_seconds"]) for p in points]
-    return {"points": points, "reference_floor": floor,
-            "time_to_error": {f"{tg:g}": time_to_error(points, tg, floor=floor) for tg in TARGETS},
-            "cpu_time_to_error": {f"{tg:g}": time_to_error(cpu_points, tg, floor=floor) for tg in TARGETS}}
+    return {"points": points, "reference_floor": floor, "cap_seconds": budget, "seconds_spent": spent,
+            "time_to_error": {f"{tg:g}": time_to_error(points, tg, floor=floor, cap=budget) for tg in TARGETS},
+            "cpu_time_to_error": {f"{tg:g}": time_to_error(cpu_points, tg, floor=floor, cap=budget)
+                                  for tg in TARGETS}}
+
+
+def efficiency(points: list) -> float | None:
+    """``1 / (MSE x seconds)`` at the last point of a ladder (None when the error is 0 there)."""
+    p = points[-1]
+    mse = p["rmse_corrected"] ** 2
+    return 1.0 / (mse * p["seconds"]) if mse > 0 and p["seconds"] > 0 else None
+
+
+def best_of(curves: dict) -> dict:
+    """The fastest of several renderer configurations, per target.
+
+    Parameters
+    ----------
+    curves : dict
+        label -> a :func:`curve` result.
+
+    Returns
+    -------
+    dict
+        target -> ``{"label", "seconds", "how", "by"}``: the smallest time
+        among the curves that reached the target (``by = "time"``, measured
+        or extrapolated within 2x); when none did, the curve of the highest
+        efficiency ``1 / (MSE t)`` at its last point (``by = "efficiency"``,
+        ``seconds`` None).
+    """
+    out = {}
+    for tg in (f"{t:g}" for t in TARGETS):
+        timed = [(c["time_to_error"][tg]["seconds"], k) for k, c in curves.items()
+                 if c["time_to_error"][tg]["seconds"] is not None]
+        if timed:
+            sec, k = min(timed)
+            out[tg] = {"label": k, "seconds": sec, "how": curves[k]["time_to_error"][tg]["how"], "by": "time"}
+            continue
+        eff = [(efficiency(c["points"]), k) for k, c in curves.items() if efficiency(c["points"]) is not None]
+        if eff:
+            v, k = max(eff)
+            out[tg] = {"label": k, "seconds": None, "how": "not reached", "by": "efficiency", "efficiency": v}
+        else:
+            out[tg] = {"label": None, "seconds": None, "how": "not reached", "by": None}
+    return out
 
 
 # ---------------------------------------------------------------------------
@@ -945,16 +1047,44 @@ def batches(render_fn, k: int, spp: int, seed0: int):
     return mean, var, total
 
 
-def agreement(ref, var_ref, other, var_other, mask, k: int) -> dict:
-    """How well two converged images agree on the masked pixels, in units of their noise.
+#: Differences between the two converged images below this (radiance units) do not matter at the targets:
+#: a systematic per-pixel difference of min(TARGETS) / 3 moves an RMSE at the smallest target by 5 %.
+AGREEMENT_TOLERANCE = min(TARGETS) / 3.0
 
-    Returns the per-pixel z = (other - ref) / sqrt(var_ref + var_other)
-    statistics: the fraction with |z| > 3 against the fraction a Student t
-    with ``k - 1`` degrees of freedom gives (both variances are estimated
-    from ``k`` batches), the z of the mean difference over all pixels, and
-    the RMS systematic difference ``sqrt(max(mean d^2 - mean var, 0))``
-    (the bias floor an RMSE against ``ref`` cannot go below) and a 95 %
-    upper bound of it (the estimate is itself noisy).
+
+def agreement(ref, var_ref, other, var_other, mask, k: int, tolerance: float = AGREEMENT_TOLERANCE) -> dict:
+    """Do two converged images show the same scene? Mean and per-pixel tests, in units of their noise.
+
+    Parameters
+    ----------
+    ref, other : ndarray (H, W, 3)
+        The two images (radiance).
+    var_ref, var_other : ndarray (H, W, 3)
+        Per-pixel variance of each image's mean, estimated from ``k`` batches.
+    mask : ndarray (H, W) bool
+        The pixels compared.
+    k : int
+        Batches behind each variance.
+    tolerance : float
+        Radiance difference that does not matter at the targets (see
+        :data:`AGREEMENT_TOLERANCE`).
+
+    Returns
+    -------
+    dict
+        ``mean_ratio`` (other / ref over all masked values), the z of the
+        mean difference, the per-pixel z statistics (the fraction with
+        |z| > 3 against what a Student t with ``k - 1`` degrees of freedom
+        gives), ``rms_difference`` against ``rms_noise`` (the combined
+        noise), the RMS systematic difference ``bias_floor = sqrt(max(mean
+        d^2 - mean var, 0))`` with its 95 % upper bound and the z of the
+        excess; ``agree`` and ``failures`` (why not). The mean test fails
+        when ``|z(mean)| >= 3`` and the mean difference exceeds
+        ``tolerance``; the per-pixel test when the excess of the squared
+        differences over the noise is significant (z >= 3) or |z| > 3 is
+        too frequent, and the bias floor's upper bound exceeds
+        ``tolerance``. A mirrored environment map or swapped anisotropy
+        axes keep the mean but fail the per-pixel test.
     """
     from scipy.stats import t as student
 
@@ -969,19 +1099,46 @@ def agreement(ref, var_ref, other, var_other, mask, k: int) -> dict:
     per_channel = (other - ref)[mask].mean(axis=0) / np.maximum(np.abs(ref[mask].mean(axis=0)), 1e-300)
     excess = d * d - v  # per value: the squared difference beyond the noise
     b2, b2_se = float(excess.mean()), float(excess.std() / math.sqrt(max(excess.size, 1)))
-    bias = math.sqrt(max(b2, 0.0))
+    excess_z = b2 / b2_se if b2_se > 0 else (0.0 if b2 <= 0 else float("inf"))
+    bias, bias_95 = math.sqrt(max(b2, 0.0)), math.sqrt(max(b2 + 2.0 * b2_se, 0.0))
+    ref_mean = float(ref[mask].mean())
+    failures = []
+    if abs(mean_z) >= 3.0 and abs(float(d.mean())) > tolerance:
+        failures.append(f"mean differs: ratio {float(other[mask].mean()) / ref_mean:.4g}, z {mean_z:.3g}")
+    if (excess_z >= 3.0 or frac > 2.0 * expected + 0.005) and bias_95 > tolerance:
+        failures.append(f"pixels differ beyond the noise: rms difference {float(np.sqrt(np.mean(d * d))):.3g} "
+                        f"vs noise {float(np.sqrt(np.mean(v))):.3g} (systematic {bias:.3g} > {tolerance:.2g})")
     return {
         "pixels": int(mask.sum()),
+        "mean_ratio": float(other[mask].mean()) / ref_mean if ref_mean else float("nan"),
         "fraction_abs_z_gt_3": frac,
         "expected_fraction": expected,
         "z_of_mean_difference": mean_z,
         "relative_mean_difference_rgb": per_channel.tolist(),
         "rms_difference": float(np.sqrt(np.mean(d * d))),
         "rms_noise": float(np.sqrt(np.mean(v))),
+        "excess_z": excess_z,
         "bias_floor": bias,
-        "bias_floor_upper_95": math.sqrt(max(b2 + 2.0 * b2_se, 0.0)),
-        "agree": bool(abs(mean_z) < 3.0 and frac <= 2.0 * expected + 0.005),
+        "bias_floor_upper_95": bias_95,
+        "tolerance": tolerance,
+        "agree": not failures,
+        "failures": failures,
     }
+
+
+def neutral_reference(ref, var_ref, other, var_other):
+    """The inverse-variance weighted mean of two converged images and its per-pixel variance.
+
+    Neither renderer is the reference: both high-spp images (once they
+    agree) enter with the weight of their own noise.
+    """
+    with np.errstate(divide="ignore", invalid="ignore"):
+        both = (var_ref * other + var_other * ref) / (var_ref + var_other)
+        var = var_ref * var_other / (var_ref + var_other)
+    # A zero-variance image is exact there (a closed form): it is the reference where it is.
+    mean = np.where(var_ref == 0, np.where(var_other == 0, 0.5 * (ref + other), ref),
+                    np.where(var_other == 0, other, both))
+    return mean, np.where((var_ref == 0) | (var_other == 0), 0.0, var)
 
 
 # ---------------------------------------------------------------------------
@@ -1061,6 +1218,76 @@ def memory(path, width: int, spps, log=None) -> dict:
     _say(log, "  memory: " + ", ".join(f"spp {r['spp']} ({r['samples_per_tile']} samples/tile): peak RSS "
                                        f"{r['peak_rss_mb']:.0f} MB, tracemalloc {r['tracemalloc_peak_mb']:.0f} MB"
                                        for r in runs))
+    return out
+
+
+def _cold_child(path: str, width: int) -> dict:
+    """Run in a fresh process: wall time of the import, the first render (numba compile included) and a second.
+
+    Both renders are ``auto`` at 1 spp; the second is the warm figure.
+    """
+    t0 = time.perf_counter()
+    from radiometry.render import render
+
+    t_import = time.perf_counter() - t0
+    scene, _ = prepare(path, width)
+    times = []
+    for _ in range(2):
+        t1 = time.perf_counter()
+        render(scene, spp=1, estimator="auto", progress=False)
+        times.append(time.perf_counter() - t1)
+    return {"import_seconds": t_import, "first_render_seconds": times[0], "warm_render_seconds": times[1]}
+
+
+_CLI_PROBES = {"radiometry --help": ["--help"],
+               "radiometry albedo lambert --theta 30 --samples 1000": ["albedo", "lambert", "--theta", "30",
+                                                                       "--samples", "1000"]}
+
+
+def _first_output_seconds(argv: list, env: dict) -> dict:
+    """Wall time from the start of ``argv`` to its first line of stdout, and to its exit."""
+    t0 = time.perf_counter()
+    p = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, env=env)
+    p.stdout.readline()
+    first = time.perf_counter() - t0
+    p.stdout.read()
+    rc = p.wait(timeout=600)
+    return {"first_output_seconds": first, "exit_seconds": time.perf_counter() - t0, "exit_status": rc}
+
+
+def cold_start(path, width: int, log=None) -> dict:
+    """The cost of the first run: a render in a fresh process with an empty numba cache, and CLI start-up.
+
+    ``NUMBA_CACHE_DIR`` points at an empty temporary folder (:mod:`radiometry.jit`
+    keeps its own source-keyed cache only when the variable is unset), so
+    every kernel the render needs compiles; a second fresh process with the
+    same, now filled, cache gives the warm-cache start; the second render of
+    each process is the warm figure. The CLI probes run with the worktree's
+    usual cache (compiled kernels), timed to their first line of stdout.
+    """
+    root = str(Path(__file__).resolve().parent.parent)
+    code = (f"import json, sys; sys.path.insert(0, {root!r}); from experiments.bench import _cold_child; "
+            f"print(json.dumps(_cold_child({str(path)!r}, {int(width)})))")
+    out = {"scene": Path(path).stem, "width": width}
+    with tempfile.TemporaryDirectory(prefix="radiometry-numba-") as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache,
+                   PYTHONPATH=root + os.pathsep + os.environ.get("PYTHONPATH", ""))
+        for key in ("empty_numba_cache", "filled_numba_cache"):
+            t0 = time.perf_counter()
+            p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=1800)
+            if p.returncode != 0:
+                raise RuntimeError(f"cold-start subprocess failed: {p.stderr.strip()[-500:]}")
+            out[key] = dict(json.loads(p.stdout.strip().splitlines()[-1]), process_seconds=time.perf_counter() - t0)
+    env = dict(os.environ, PYTHONPATH=root + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    # What the console script runs (its three lines), with this interpreter.
+    script = [sys.executable, "-c", "import sys; from radiometry.cli import main; sys.exit(main())"]
+    out["cli"] = {name: _first_output_seconds(script + argv, env)
+                  for name, argv in _CLI_PROBES.items()}
+    _say(log, f"  cold start ({out['scene']}, {width} px, auto, 1 spp): first render "
+              f"{out['empty_numba_cache']['first_render_seconds']:.1f} s with an empty numba cache, "
+              f"{out['filled_numba_cache']['first_render_seconds']:.2f} s with a filled one, warm "
+              f"{out['filled_numba_cache']['warm_render_seconds']:.3f} s; "
+              + ", ".join(f"{k}: first output {v['first_output_seconds']:.2f} s" for k, v in out["cli"].items()))
     return out
 
 
@@ -1270,19 +1497,15 @@ def bench_scene(path, preset: Preset, status: dict, workdir: Path, log=None, out
         spp_ref = min(spp_ref, 16)
     ref, var_ref, ref_sec = batches(lambda spp, seed: lab_render(scene, spp, best["estimator"], best["sampler"], seed),
                                     preset.ref_batches, spp_ref, _SEED_REF)
-    noise2 = float(np.mean(var_ref[mask]))
-    # The corrected RMSE^2 = RMSE^2 - noise^2 is uncertain by the standard error of noise^2 (a mean of
-    # per-pixel batch variances); errors below sqrt(3 se) are not resolved by this reference.
-    noise2_se = float(np.std(var_ref[mask]) / math.sqrt(var_ref[mask].size)) if noise2 > 0 else 0.0
-    floor = math.sqrt(3.0 * noise2_se)
     res["reference"] = {"estimator": best["estimator"], "sampler": best["sampler"], "batches": preset.ref_batches,
-                        "spp_per_batch": spp_ref, "seconds": ref_sec, "noise_rmse": math.sqrt(noise2),
-                        "resolution_floor": floor}
-    _say(log, f"    reference: {best['estimator']} x {best['sampler']}, {preset.ref_batches} x {spp_ref} spp, "
-              f"noise rmse {math.sqrt(noise2):.3g} (resolves errors >= {floor:.2g}), {ref_sec:.1f} s")
+                        "spp_per_batch": spp_ref, "seconds": ref_sec,
+                        "lab_noise_rmse": math.sqrt(float(np.mean(var_ref[mask])))}
+    _say(log, f"    lab high-spp: {best['estimator']} x {best['sampler']}, {preset.ref_batches} x {spp_ref} spp, "
+              f"{ref_sec:.1f} s")
 
-    # -- Mitsuba's converged image against the reference
+    # -- the neutral reference: Mitsuba's high-spp image cross-checked against the lab's; the gate
     check_variant = next((v for v in ("llvm_ad_rgb", "scalar_rgb") if v in renderers), None)
+    res["closed_forms"] = closed_forms(scene)
     if check_variant:
         r = renderers[check_variant]
         per = 1.0 / rate[f"mitsuba_{check_variant}"]["samples_per_second"] * pixels
@@ -1291,50 +1514,127 @@ def bench_scene(path, preset: Preset, status: dict, workdir: Path, log=None, out
         agr = agreement(ref, var_ref, mref, var_m, mask, preset.ref_batches)
         agr.update({"variant": check_variant, "spp_per_batch": spp_m, "seconds": msec})
         res["mitsuba_agreement"] = agr
-        _say(log, f"    Mitsuba {check_variant} converged ({preset.ref_batches} x {spp_m} spp) vs reference: "
-                  f"|z|>3 in {agr['fraction_abs_z_gt_3']:.3%} of pixels (t expects {agr['expected_fraction']:.3%}), "
-                  f"z(mean) {agr['z_of_mean_difference']:.2f}, bias floor {agr['bias_floor']:.3g} "
-                  f"(95 % bound {agr['bias_floor_upper_95']:.2g}) "
-                  f"-> {'agree' if agr['agree'] else 'DISAGREE'}")
+        res["verdict"] = "agree" if agr["agree"] else "disagree"
+        _say(log, f"    Mitsuba {check_variant} high-spp ({preset.ref_batches} x {spp_m} spp) vs lab: mean ratio "
+                  f"{agr['mean_ratio']:.4f}, z(mean) {agr['z_of_mean_difference']:.2f}, rms difference "
+                  f"{agr['rms_difference']:.3g} vs noise {agr['rms_noise']:.3g}, systematic {agr['bias_floor']:.3g} "
+                  f"-> {res['verdict'].upper()}" + "".join(f"; {f}" for f in agr["failures"]))
         if out is not None:
             _save_images(out, name, ref, mref, var_ref + var_m, mask)
-    elif out is not None:
-        _save_images(out, name, ref, None, None, mask)
+        reference, var = neutral_reference(ref, var_ref, mref, var_m)
+    else:
+        res["verdict"] = "unchecked (no Mitsuba: the lab's own image is the reference)"
+        if out is not None:
+            _save_images(out, name, ref, None, None, mask)
+        reference, var = ref, var_ref
+    noise2 = float(np.mean(var[mask]))
+    # The corrected RMSE^2 = RMSE^2 - noise^2 is uncertain by the standard error of noise^2 (a mean of
+    # per-pixel batch variances); errors below sqrt(3 se) are not resolved by this reference.
+    noise2_se = float(np.std(var[mask]) / math.sqrt(var[mask].size)) if noise2 > 0 else 0.0
+    floor = math.sqrt(3.0 * noise2_se)
+    res["reference"].update({"kind": "neutral" if check_variant else "lab", "noise_rmse": math.sqrt(noise2),
+                             "resolution_floor": floor})
+    if res["verdict"] == "disagree":
+        # A scene the two renderers do not agree on has no speed figure: whichever is wrong, its time is not one.
+        res["time_to_error"], res["time_to_error_ratios"] = {}, {}
+        res["summary"] = scene_summary(res)
+        return res
 
-    # -- time to error
+    # -- time to error: spp ladders up to a target or the time cap
     tte = {}
     auto_sampler = scene.render.sampler
     runs = {"lab_auto": ("auto", auto_sampler)}
     if (best["estimator"], best["sampler"]) != ("auto", auto_sampler):
         runs["lab_best"] = (best["estimator"], best["sampler"])
-    auto_best = min((c for c in scr["candidates"] if c["estimator"] == "auto"),
-                    key=lambda c: c["predicted_seconds_1e-3"], default=None)
-    if auto_best is not None and auto_best["sampler"] != auto_sampler and best["estimator"] != "auto":
-        runs["lab_auto_best_points"] = ("auto", auto_best["sampler"])
     runs["lab_mis_independent"] = ("mis", "independent")
     for label, (est, smp) in runs.items():
-        c = curve(lambda spp, est=est, smp=smp: lab_render(scene, spp, est, smp, _SEED_CURVE), ref, mask, noise2,
-                  preset.curve_seconds, preset.curve_max_spp, log, f"{label} ({est} x {smp})", floor)
+        c = curve(lambda spp, est=est, smp=smp: (*lab_render(scene, spp, est, smp, _SEED_CURVE), spp), reference,
+                  mask, noise2, preset.curve_seconds, preset.curve_max_spp, log, f"{label} ({est} x {smp})", floor)
         c.update({"estimator": est, "sampler": smp})
         tte[label] = c
     if "lab_best" not in tte:
         tte["lab_best"] = {"same_as": "lab_auto", **tte["lab_auto"]}
-    for v, r in renderers.items():
-        c = curve(lambda spp, r=r: r.render(spp, _SEED_CURVE), ref, mask, noise2, preset.curve_seconds,
-                  preset.curve_max_spp, log, f"mitsuba {v}", floor)
-        tte[f"mitsuba_{v}"] = c
+    mitsuba_curves = {}
+    for v in renderers:
+        for smp in MITSUBA_SAMPLERS:
+            r = renderers[v] if smp == "independent" else MitsubaRenderer(export, v, smp)
+            r.render(1, _SEED_CURVE + 1)  # LLVM: this sampler's kernels are compiled outside the ladder
+            c = curve(lambda spp, r=r: (*r.render(spp, _SEED_CURVE), r.spp_used), reference, mask, noise2,
+                      preset.curve_seconds, preset.curve_max_spp, log, f"mitsuba {v} x {smp}", floor)
+            c.update({"variant": v, "sampler": smp})
+            mitsuba_curves[f"mitsuba_{v}_{smp}"] = c
+    tte.update(mitsuba_curves)
     res["time_to_error"] = tte
+    res["mitsuba_best"] = best_of(mitsuba_curves) if mitsuba_curves else {}
     ratios = {}
     for tg in (f"{t:g}" for t in TARGETS):
-        for lab in ("lab_auto", "lab_best", "lab_auto_best_points", "lab_mis_independent"):
-            if lab not in tte:
-                continue
-            for v in renderers:
-                a = tte[lab]["time_to_error"][tg]["seconds"]
-                b = tte[f"mitsuba_{v}"]["time_to_error"][tg]["seconds"]
-                ratios[f"{lab}/mitsuba_{v}@{tg}"] = (a / b) if (a is not None and b) else None
+        mb = res["mitsuba_best"].get(tg, {})
+        for lab in ("lab_auto", "lab_best"):
+            ratios[f"{lab}/mitsuba_best@{tg}"] = _ratio(tte[lab]["time_to_error"][tg]["seconds"], mb.get("seconds"))
+        for v in renderers:
+            ratios[f"lab_mis_independent/mitsuba_{v}_independent@{tg}"] = _ratio(
+                tte["lab_mis_independent"]["time_to_error"][tg]["seconds"],
+                tte[f"mitsuba_{v}_independent"]["time_to_error"][tg]["seconds"])
     res["time_to_error_ratios"] = ratios
+    res["summary"] = scene_summary(res)
     return res
+
+
+def _ratio(a, b):
+    return a / b if (a is not None and b) else None
+
+
+def closed_forms(scene) -> dict:
+    """Which materials the lab's ``auto`` solves exactly (its plan says so), and which it samples.
+
+    Returns
+    -------
+    dict
+        ``{"exact": {material: strategy}, "monte_carlo": {material: strategy}}``
+        (strategies from :func:`radiometry.render.plans_for`; ``closed-form``,
+        ``delta`` and ``none`` have no Monte Carlo noise).
+    """
+    from radiometry.estimators import EXACT_STRATEGIES
+    from radiometry.render import plans_for
+
+    out = {"exact": {}, "monte_carlo": {}}
+    for k, p in plans_for(scene, "auto").items():
+        out["exact" if p.strategy in EXACT_STRATEGIES else "monte_carlo"][scene.materials[k].name] = p.strategy
+    return out
+
+
+def scene_summary(res: dict) -> dict:
+    """The per-scene headline of a :func:`bench_scene` result (what ``bench --json`` leads with).
+
+    The headline ratio (lab ``auto`` over Mitsuba's best sampler) is given
+    only for a scene the two renderers agree on and where ``auto`` solves no
+    material in closed form; a closed-form scene's ratio goes to its own
+    ``closed_form_ratio``.
+    """
+    tte = res.get("time_to_error", {})
+
+    def times(label):
+        c = tte.get(label)
+        return None if c is None else {tg: describe_time(c["time_to_error"][tg]) for tg in c["time_to_error"]}
+
+    rate = res.get("same_estimator", {})
+    closed = bool(res.get("closed_forms", {}).get("exact")) and any(
+        s == "closed-form" for s in res["closed_forms"]["exact"].values())
+    out = {"verdict": res.get("verdict"), "failures": res.get("mitsuba_agreement", {}).get("failures", []),
+           "closed_form_materials": res.get("closed_forms", {}).get("exact", {}),
+           "lab_auto": times("lab_auto"), "lab_same_estimator": times("lab_mis_independent"),
+           "samples_per_second_ratio": {k: v for k, v in rate.items() if k.startswith("lab_over_")}}
+    mb = res.get("mitsuba_best") or {}
+    out["mitsuba_best"] = {tg: {"config": b["label"], "by": b["by"],
+                                "time": describe_time(tte[b["label"]]["time_to_error"][tg]) if b["label"] else None}
+                           for tg, b in mb.items()}
+    out["mitsuba_same_estimator"] = {v: times(f"mitsuba_{v}_independent") for v in VARIANTS
+                                     if f"mitsuba_{v}_independent" in tte}
+    r = res.get("time_to_error_ratios", {})
+    auto = {k.split("@")[1]: v for k, v in r.items() if k.startswith("lab_auto/mitsuba_best@")}
+    out["headline_ratio" if not closed else "closed_form_ratio"] = auto
+    out["same_estimator_ratio"] = {k: v for k, v in r.items() if k.startswith("lab_mis_independent/")}
+    return out
 
 
 def _save_images(out: Path, name: str, ref, mref, var, mask):
@@ -1389,14 +1689,20 @@ def _targets(result: dict) -> list:
             out.append({"target": "same estimator samples/s >= 1.0x Mitsuba scalar_rgb", "case": name,
                         "value": r, "threshold": 1.0, "met": r >= 1.0})
         if s.get("hemispherical"):
-            k = "lab_auto/mitsuba_llvm_ad_rgb@0.001"
-            v = s.get("time_to_error_ratios", {}).get(k)
-            if "mitsuba_llvm_ad_rgb" in s.get("time_to_error", {}):
-                out.append({"target": "time to RMSE 1e-3, auto <= 1.0x Mitsuba llvm", "case": name,
-                            "value": v, "threshold": 1.0, "met": (v is not None and v <= 1.0)})
+            tg = f"{min(TARGETS):g}"
+            what = f"time to RMSE {tg}, auto <= 1.0x Mitsuba's best sampler"
+            if s.get("verdict") == "disagree":
+                out.append({"target": what, "case": f"{name}: the renderers disagree (no speed figure)",
+                            "value": None, "threshold": 1.0, "met": False})
+            elif s.get("mitsuba_best"):
+                head = s["summary"].get("headline_ratio")
+                v = (head if head is not None else s["summary"]["closed_form_ratio"]).get(tg)
+                case = name if head is not None else f"{name} (closed form)"
+                out.append({"target": what, "case": case, "value": v, "threshold": 1.0,
+                            "met": (v is not None and v <= 1.0)})
             else:
                 why = (s.get("same_estimator", {}).get("mitsuba_llvm_ad_rgb") or {}).get("skipped", "Mitsuba not used")
-                out.append({"target": "time to RMSE 1e-3, auto <= 1.0x Mitsuba llvm", "case": f"{name}: skipped ({why})",
+                out.append({"target": what, "case": f"{name}: skipped ({why})",
                             "value": None, "threshold": 1.0, "met": False})
     m = result.get("memory")
     if m:
@@ -1414,7 +1720,7 @@ def _targets(result: dict) -> list:
 
 
 def run(quick: bool = True, out: Path | None = None, log=print, *, scenes=None, mitsuba: bool | None = None,
-        ray_layer: bool = True, memory_check: bool = True, profiling: bool = True,
+        ray_layer: bool = True, memory_check: bool = True, profiling: bool = True, cold: bool = True,
         preset: Preset | None = None) -> dict:
     """Run the benchmark; return (and, with ``out``, write) its results.
 
@@ -1431,8 +1737,8 @@ def run(quick: bool = True, out: Path | None = None, log=print, *, scenes=None, 
         Scene files (default: :data:`SCENES` from ``experiments/scenes``).
     mitsuba : bool, optional
         Compare with Mitsuba (default: when it is importable).
-    ray_layer, memory_check, profiling : bool
-        Run those parts.
+    ray_layer, memory_check, profiling, cold : bool
+        Run those parts (``cold``: :func:`cold_start` on the first scene).
     preset : Preset, optional
         Overrides ``quick``.
 
@@ -1485,11 +1791,15 @@ def run(quick: bool = True, out: Path | None = None, log=print, *, scenes=None, 
                 f"{c['naive']['angle_deg']:.1f} deg" for c in result["envmap_probe"]["cases"]))
         except Exception as exc:  # noqa: BLE001 - reported, the rest still runs
             result["envmap_probe"] = {"ok": False, "error": f"{type(exc).__name__}: {exc}"}
+    if cold:
+        result["cold_start"] = cold_start(paths[0], preset.width, log)
     result["scenes"] = {}
     with tempfile.TemporaryDirectory(prefix="radiometry-bench-") as tmp:
         for p in paths:
             s = bench_scene(p, preset, status, Path(tmp), log, out, use_mitsuba)
             s["load_after"] = os.getloadavg()[0]
+            if cold:
+                s["summary"]["cold_start"] = _cold_summary(result["cold_start"])
             result["scenes"][p.stem] = s
     if memory_check:
         pick = next((p for p in paths if p.stem == "envmap_sun"), paths[0])
@@ -1503,6 +1813,8 @@ def run(quick: bool = True, out: Path | None = None, log=print, *, scenes=None, 
             _say(log, f"  profile {p.stem}: " + ", ".join(f"{k} {v:.2f}s" for k, v in
                                                          list(pr["by_module_seconds"].items())[:5]))
     result["targets"] = _targets(result)
+    # The per-scene headline first: verdict, times to each target (measured or not reached), Mitsuba's best.
+    result = {"summary": {k: v["summary"] for k, v in result["scenes"].items()}, **result}
     result["machine"]["load_after"] = os.getloadavg()[0]
     result["seconds"] = time.perf_counter() - t_start
     if out is not None:
@@ -1512,6 +1824,13 @@ def run(quick: bool = True, out: Path | None = None, log=print, *, scenes=None, 
         write_json(Path(out) / "results.json", result)
     _say(log, f"bench done in {result['seconds']:.0f} s")
     return result
+
+
+def _cold_summary(c: dict) -> dict:
+    return {"scene": c["scene"], "first_render_empty_cache_s": c["empty_numba_cache"]["first_render_seconds"],
+            "first_render_filled_cache_s": c["filled_numba_cache"]["first_render_seconds"],
+            "warm_render_s": c["filled_numba_cache"]["warm_render_seconds"],
+            "cli_first_output_s": {k: v["first_output_seconds"] for k, v in c["cli"].items()}}
 
 
 # ---------------------------------------------------------------------------
@@ -1542,31 +1861,38 @@ def format_summary(result: dict) -> str:
                      f"{_fmt(g('mitsuba_llvm_ad_rgb') and g('mitsuba_llvm_ad_rgb') / 1e6):>8} "
                      f"{_fmt(r.get('lab_over_mitsuba_scalar_rgb')):>10} "
                      f"{_fmt(r.get('lab_over_mitsuba_llvm_ad_rgb')):>9}")
-    lines.append("Time to RMSE, wall s (e = extrapolated along the fitted slope, with the time at the MC rate -1/2 "
-                 "from the last resolved point; f = met at spp 1; p = plateau)")
+    lines.append("Time to RMSE (measured on an spp ladder up to a time cap; extrapolated only within 2x of the "
+                 "last measured spp)")
     for name, s in result.get("scenes", {}).items():
         ref = s["reference"]
-        lines.append(f"  {name}: reference {ref['estimator']} x {ref['sampler']} "
-                     f"{ref['batches']}x{ref['spp_per_batch']} spp, noise {ref['noise_rmse']:.2g}")
+        lines.append(f"  {name}: verdict {s['verdict']}; reference {ref['kind']} (lab {ref['estimator']} x "
+                     f"{ref['sampler']} {ref['batches']}x{ref['spp_per_batch']} spp), noise {ref['noise_rmse']:.2g}")
         a = s.get("mitsuba_agreement")
         if a:
-            lines.append(f"    Mitsuba {a['variant']} converged: |z|>3 {a['fraction_abs_z_gt_3']:.2%} "
-                         f"(expect {a['expected_fraction']:.2%}), z(mean) {a['z_of_mean_difference']:.2f}, "
-                         f"bias floor {a['bias_floor']:.2g} (95 % bound {a['bias_floor_upper_95']:.2g}): "
-                         f"{'agree' if a['agree'] else 'DISAGREE'}")
+            lines.append(f"    Mitsuba {a['variant']} high-spp vs lab: mean ratio {a['mean_ratio']:.4f}, z(mean) "
+                         f"{a['z_of_mean_difference']:.2f}, rms difference {a['rms_difference']:.2g} vs noise "
+                         f"{a['rms_noise']:.2g}, |z|>3 {a['fraction_abs_z_gt_3']:.2%} (expect "
+                         f"{a['expected_fraction']:.2%})" + "".join(f"; {f}" for f in a["failures"]))
+        if s["closed_forms"]["exact"]:
+            lines.append("    solved exactly by auto: " + ", ".join(f"{k} ({v})" for k, v in
+                                                                  s["closed_forms"]["exact"].items()))
         for label, c in s["time_to_error"].items():
-            cells = []
-            for tg in (f"{t:g}" for t in TARGETS):
-                tt = c["time_to_error"][tg]
-                mark = {"extrapolated": "e", "first point": "f", "plateau": "p"}.get(tt["how"], "")
-                extra = (f" (slope {tt['slope']:.2f}; at -1/2: {_fmt(tt['seconds_at_mc_rate'])})"
-                         if tt["how"] == "extrapolated" else "")
-                cells.append(f"{tg}: {_fmt(tt['seconds'])}{mark}{extra}")
+            cells = [f"{tg}: {describe_time(tt)}" for tg, tt in c["time_to_error"].items()]
             extra = f" ({c['estimator']} x {c['sampler']})" if "estimator" in c else ""
             lines.append(f"    {label + extra:44} " + "  ".join(cells))
-        rat = {k: v for k, v in s.get("time_to_error_ratios", {}).items() if v is not None}
-        if rat:
-            lines.append("    ratios: " + ", ".join(f"{k} {v:.3g}" for k, v in rat.items()))
+        summ = s["summary"]
+        for tg, b in summ.get("mitsuba_best", {}).items():
+            lines.append(f"    Mitsuba best @ {tg}: {b['config']} (by {b['by']}): {b['time']}")
+        for key in ("headline_ratio", "closed_form_ratio", "same_estimator_ratio"):
+            if summ.get(key):
+                lines.append(f"    {key.replace('_', ' ')}: " + ", ".join(f"{k} {_fmt(v)}" for k, v in summ[key].items()))
+    c = result.get("cold_start")
+    if c:
+        cs = _cold_summary(c)
+        lines.append(f"Cold start ({cs['scene']}, auto, 1 spp): first render {cs['first_render_empty_cache_s']:.1f} s "
+                     f"(empty numba cache), {cs['first_render_filled_cache_s']:.2f} s (filled), warm "
+                     f"{cs['warm_render_s']:.3f} s; " + ", ".join(f"{k}: first output {v:.2f} s"
+                                                              for k, v in cs["cli_first_output_s"].items()))
     m = result.get("memory")
     if m:
         lines.append(f"Memory ({m['scene']}): " + ", ".join(

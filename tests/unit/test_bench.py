@@ -65,10 +65,10 @@ def tiny_scene(tmp_path):
 def test_lab_side_json_structure(tiny_scene, tmp_path):
     out = tmp_path / "out"
     result = bench.run(quick=True, out=out, log=None, scenes=[tiny_scene], mitsuba=False, ray_layer=False,
-                       memory_check=False, profiling=True, preset=TINY)
+                       memory_check=False, profiling=True, cold=False, preset=TINY)
     # Written, and valid strict JSON.
     loaded = json.loads((out / "results.json").read_text())
-    assert set(loaded) >= {"preset", "machine", "mitsuba", "scenes", "profile", "targets", "seconds"}
+    assert set(loaded) >= {"summary", "preset", "machine", "mitsuba", "scenes", "profile", "targets", "seconds"}
     assert loaded["mitsuba"]["available"] is False
     s = loaded["scenes"]["tiny"]
     assert s["resolution"] == [16, 12]
@@ -88,10 +88,15 @@ def test_lab_side_json_structure(tiny_scene, tmp_path):
         spps = [p["spp"] for p in c["points"]]
         assert spps == [2**k for k in range(len(spps))]
         assert all(p["rmse"] >= p["rmse_corrected"] >= 0 for p in c["points"])
-        assert set(c["time_to_error"]) == {"0.01", "0.001"}
+        assert set(c["time_to_error"]) == {"0.01", "0.003"} and c["cap_seconds"] == TINY.curve_seconds
         for tte in c["time_to_error"].values():
-            assert tte["how"] in ("interpolated", "first point", "extrapolated", "plateau", "too few points")
+            assert tte["how"] in ("interpolated", "first point", "extrapolated", "plateau", "not reached")
     assert not any(k.startswith("mitsuba") for k in s["time_to_error"])
+    # Without Mitsuba the lab's image is the reference, and the verdict says it was not checked.
+    assert s["verdict"].startswith("unchecked") and s["reference"]["kind"] == "lab"
+    summ = loaded["summary"]["tiny"]
+    assert summ == s["summary"] and set(summ["lab_auto"]) == {"0.01", "0.003"}
+    assert summ["closed_form_materials"] == {} and summ["mitsuba_best"] == {}
     prof = loaded["profile"]["tiny"]
     assert prof["samples"] == 16 * 12 * TINY.profile_spp
     assert prof["seconds_profiled"] > 0
@@ -117,18 +122,19 @@ def test_time_to_error_interpolation_and_extrapolation():
     assert t["how"] == "interpolated" and t["spp"] == pytest.approx(4.0) and t["seconds"] == pytest.approx(0.4)
     t = bench.time_to_error(pts, 0.2)
     assert t["how"] == "first point" and t["seconds"] == pytest.approx(0.1)
-    t = bench.time_to_error(pts, 1e-3)  # needs spp 1e4
-    assert t["how"] == "extrapolated" and t["spp"] == pytest.approx(1e4, rel=1e-6)
-    assert t["seconds"] == pytest.approx(1e3, rel=1e-6) and t["slope"] == pytest.approx(-0.5)
-    assert t["seconds_at_mc_rate"] == pytest.approx(1e3, rel=1e-6)  # the curve falls at the MC rate
+    t = bench.time_to_error(pts, 0.02)  # needs spp 25, within 2x of the last (16): extrapolated
+    assert t["how"] == "extrapolated" and t["spp"] == pytest.approx(25.0, rel=1e-6)
+    assert t["seconds"] == pytest.approx(2.5, rel=1e-6) and t["slope"] == pytest.approx(-0.5)
+    t = bench.time_to_error(pts, 1e-3)  # needs spp 1e4: not reached, no time
+    assert t["how"] == "not reached" and t["seconds"] is None
     flat = [dict(p, rmse_corrected=0.02) for p in pts]
     assert bench.time_to_error(flat, 1e-3)["how"] == "plateau"
     # A reference that resolves errors only down to 0.04: spp 16 (0.025) counts as 0.04, so 0.05 is met
-    # between spp 2 and 4 as before, while 0.01 is extrapolated from the resolved points (spp 2, 4).
+    # between spp 2 and 4 as before, while 0.01 is below what the reference resolves.
     t = bench.time_to_error(pts, 0.05, floor=0.04)
     assert t["how"] == "interpolated" and t["spp"] == pytest.approx(4.0)
     t = bench.time_to_error(pts, 0.01, floor=0.04)
-    assert t["how"] == "extrapolated" and t["below_reference_resolution"] and t["spp"] == pytest.approx(100.0)
+    assert t["how"] == "not reached" and t["below_reference_resolution"]
 
 
 def test_agreement_statistics():
