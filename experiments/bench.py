@@ -1609,7 +1609,10 @@ def scene_summary(res: dict) -> dict:
     The headline ratio (lab ``auto`` over Mitsuba's best sampler) is given
     only for a scene the two renderers agree on and where ``auto`` solves no
     material in closed form; a closed-form scene's ratio goes to its own
-    ``closed_form_ratio``.
+    ``closed_form_ratio``. ``efficiency_ratio`` compares ``1 / (MSE t)`` at
+    the end of the ladders (lab ``auto`` against Mitsuba's most efficient
+    configuration, and the same-estimator pairs), which exists where a
+    target was not reached.
     """
     tte = res.get("time_to_error", {})
 
@@ -1634,6 +1637,15 @@ def scene_summary(res: dict) -> dict:
     auto = {k.split("@")[1]: v for k, v in r.items() if k.startswith("lab_auto/mitsuba_best@")}
     out["headline_ratio" if not closed else "closed_form_ratio"] = auto
     out["same_estimator_ratio"] = {k: v for k, v in r.items() if k.startswith("lab_mis_independent/")}
+    # Where a target is not reached the times give no ratio; 1 / (MSE t) at the end of each ladder still does.
+    eff = {k: efficiency(c["points"]) for k, c in tte.items() if "points" in c}
+    mitsuba_eff = [(v, k) for k, v in eff.items() if k.startswith("mitsuba_") and v is not None]
+    if mitsuba_eff:
+        top, label = max(mitsuba_eff)
+        out["efficiency_ratio"] = {"lab_auto/" + label: _ratio(eff.get("lab_auto"), top)}
+        out["efficiency_ratio"].update({f"lab_mis_independent/mitsuba_{v}_independent": _ratio(
+            eff.get("lab_mis_independent"), eff.get(f"mitsuba_{v}_independent")) for v in VARIANTS
+            if f"mitsuba_{v}_independent" in eff})
     return out
 
 
@@ -1883,7 +1895,7 @@ def format_summary(result: dict) -> str:
         summ = s["summary"]
         for tg, b in summ.get("mitsuba_best", {}).items():
             lines.append(f"    Mitsuba best @ {tg}: {b['config']} (by {b['by']}): {b['time']}")
-        for key in ("headline_ratio", "closed_form_ratio", "same_estimator_ratio"):
+        for key in ("headline_ratio", "closed_form_ratio", "same_estimator_ratio", "efficiency_ratio"):
             if summ.get(key):
                 lines.append(f"    {key.replace('_', ' ')}: " + ", ".join(f"{k} {_fmt(v)}" for k, v in summ[key].items()))
     c = result.get("cold_start")

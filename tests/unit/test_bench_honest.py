@@ -231,3 +231,32 @@ def test_mitsuba_reports_the_spp_its_sampler_used(tmp_path, sampler, requested, 
     assert export.scene_dict(mi, sampler=sampler)["sensor"]["sampler"]["type"] == sampler
     img, _, _ = r.render(requested, 1)
     assert r.spp_used == used and img.shape == (8, 8, 3) and np.all(np.isfinite(img))
+
+
+def _res(closed):
+    tte = {"lab_auto": _curve((0.2, 0.6), 2e-3, 0.5), "lab_mis_independent": _curve((0.4, None), 4e-3, 1.0),
+           "mitsuba_llvm_ad_rgb_independent": _curve((0.5, None), 5e-3, 1.0),
+           "mitsuba_llvm_ad_rgb_multijitter": _curve((0.1, 0.3), 2e-3, 1.0)}
+    for c in tte.values():
+        c["time_to_error"] = {tg: dict(tt, within_seconds=1.0) for tg, tt in c["time_to_error"].items()}
+    mb = bench.best_of({k: c for k, c in tte.items() if k.startswith("mitsuba")})
+    ratios = {f"lab_auto/mitsuba_best@{tg}": tte["lab_auto"]["time_to_error"][tg]["seconds"] / mb[tg]["seconds"]
+              for tg in ("0.01", "0.003")}
+    return {"verdict": "agree", "time_to_error": tte, "mitsuba_best": mb, "time_to_error_ratios": ratios,
+            "closed_forms": {"exact": {"white": "closed-form"} if closed else {}, "monte_carlo": {}},
+            "same_estimator": {"lab_over_mitsuba_llvm_ad_rgb": 0.5}}
+
+
+def test_summary_keeps_closed_forms_out_of_the_headline():
+    s = bench.scene_summary(_res(closed=False))
+    assert s["headline_ratio"] == {"0.01": pytest.approx(2.0), "0.003": pytest.approx(2.0)}
+    assert "closed_form_ratio" not in s
+    assert s["mitsuba_best"]["0.003"] == {"config": "mitsuba_llvm_ad_rgb_multijitter", "by": "time",
+                                          "time": "0.3 s"}
+    assert s["lab_same_estimator"] == {"0.01": "0.4 s", "0.003": "not reached within 1 s"}
+    # 1 / (MSE t): lab auto 1 / (4e-6 * 0.5) against multijitter's 1 / (4e-6 * 1); MIS 1 / 16e-6 vs 1 / 25e-6.
+    assert s["efficiency_ratio"] == {"lab_auto/mitsuba_llvm_ad_rgb_multijitter": pytest.approx(2.0),
+                                     "lab_mis_independent/mitsuba_llvm_ad_rgb_independent": pytest.approx(25 / 16)}
+    closed = bench.scene_summary(_res(closed=True))
+    assert "headline_ratio" not in closed and closed["closed_form_ratio"]["0.01"] == pytest.approx(2.0)
+    assert closed["closed_form_materials"] == {"white": "closed-form"}
