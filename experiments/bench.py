@@ -353,6 +353,31 @@ def _find_libllvm() -> str | None:
 
 
 _STATUS = None
+_MITSUBA_LOG = None
+
+
+def _mitsuba_logs_to_stderr(mi) -> None:
+    """Send Mitsuba's log (its samplers' rounding warnings among it) to stderr, not stdout.
+
+    Mitsuba's default appender writes to stdout, which would break
+    ``bench --json``; the rounding it warns about is recorded in the results
+    (each ladder point's ``spp`` against its ``requested_spp``).
+    """
+    global _MITSUBA_LOG
+    if _MITSUBA_LOG is not None:
+        return
+
+    class _Stderr(mi.Appender):
+        def append(self, level, text):
+            print(text, file=sys.stderr, flush=True)
+
+        def log_progress(self, progress, name, formatted, eta, ptr=None):
+            pass
+
+    _MITSUBA_LOG = _Stderr()
+    logger = mi.logger()
+    logger.clear_appenders()
+    logger.add_appender(_MITSUBA_LOG)
 
 
 def mitsuba_status() -> dict:
@@ -374,6 +399,7 @@ def mitsuba_status() -> dict:
                             f"install the optional extra: pip install radiometry[compare]")
         _STATUS = status
         return status
+    _mitsuba_logs_to_stderr(mi)
     status["available"] = True
     status["version"] = mi.__version__
     have = set(mi.variants())
@@ -620,6 +646,7 @@ class MitsubaRenderer:
         import mitsuba as mi
 
         mi.set_variant(variant)
+        _mitsuba_logs_to_stderr(mi)
         self.mi = mi
         self.variant = variant
         self.sampler = sampler
@@ -1624,7 +1651,7 @@ def scene_summary(res: dict) -> dict:
     closed = bool(res.get("closed_forms", {}).get("exact")) and any(
         s == "closed-form" for s in res["closed_forms"]["exact"].values())
     out = {"verdict": res.get("verdict"), "failures": res.get("mitsuba_agreement", {}).get("failures", []),
-           "closed_form_materials": res.get("closed_forms", {}).get("exact", {}),
+           "solved_exactly": res.get("closed_forms", {}).get("exact", {}),
            "lab_auto": times("lab_auto"), "lab_same_estimator": times("lab_mis_independent"),
            "samples_per_second_ratio": {k: v for k, v in rate.items() if k.startswith("lab_over_")}}
     mb = res.get("mitsuba_best") or {}
@@ -1750,7 +1777,7 @@ def run(quick: bool = True, out: Path | None = None, log=print, *, scenes=None, 
     mitsuba : bool, optional
         Compare with Mitsuba (default: when it is importable).
     ray_layer, memory_check, profiling, cold : bool
-        Run those parts (``cold``: :func:`cold_start` on the first scene).
+        Run those parts (``cold``: :func:`cold_start` on ``envmap_sun`` when it is among the scenes, else the first).
     preset : Preset, optional
         Overrides ``quick``.
 
@@ -1803,8 +1830,10 @@ def run(quick: bool = True, out: Path | None = None, log=print, *, scenes=None, 
                 f"{c['naive']['angle_deg']:.1f} deg" for c in result["envmap_probe"]["cases"]))
         except Exception as exc:  # noqa: BLE001 - reported, the rest still runs
             result["envmap_probe"] = {"ok": False, "error": f"{type(exc).__name__}: {exc}"}
+    # The cold start and the memory check on the scene that needs the most kernels (an envmap, MIS).
+    heavy = next((p for p in paths if p.stem == "envmap_sun"), paths[0])
     if cold:
-        result["cold_start"] = cold_start(paths[0], preset.width, log)
+        result["cold_start"] = cold_start(heavy, preset.width, log)
     result["scenes"] = {}
     with tempfile.TemporaryDirectory(prefix="radiometry-bench-") as tmp:
         for p in paths:
@@ -1814,8 +1843,7 @@ def run(quick: bool = True, out: Path | None = None, log=print, *, scenes=None, 
                 s["summary"]["cold_start"] = _cold_summary(result["cold_start"])
             result["scenes"][p.stem] = s
     if memory_check:
-        pick = next((p for p in paths if p.stem == "envmap_sun"), paths[0])
-        result["memory"] = memory(pick, preset.memory_width, preset.memory_spp, log)
+        result["memory"] = memory(heavy, preset.memory_width, preset.memory_spp, log)
     if profiling:
         result["profile"] = {}
         for p in paths:

@@ -96,7 +96,7 @@ def test_lab_side_json_structure(tiny_scene, tmp_path):
     assert s["verdict"].startswith("unchecked") and s["reference"]["kind"] == "lab"
     summ = loaded["summary"]["tiny"]
     assert summ == s["summary"] and set(summ["lab_auto"]) == {"0.01", "0.003"}
-    assert summ["closed_form_materials"] == {} and summ["mitsuba_best"] == {}
+    assert summ["solved_exactly"] == {} and summ["mitsuba_best"] == {}
     prof = loaded["profile"]["tiny"]
     assert prof["samples"] == 16 * 12 * TINY.profile_spp
     assert prof["seconds_profiled"] > 0

@@ -259,4 +259,17 @@ def test_summary_keeps_closed_forms_out_of_the_headline():
                                      "lab_mis_independent/mitsuba_llvm_ad_rgb_independent": pytest.approx(25 / 16)}
     closed = bench.scene_summary(_res(closed=True))
     assert "headline_ratio" not in closed and closed["closed_form_ratio"]["0.01"] == pytest.approx(2.0)
-    assert closed["closed_form_materials"] == {"white": "closed-form"}
+    assert closed["solved_exactly"] == {"white": "closed-form"}
+
+
+def test_mitsuba_warnings_go_to_stderr_not_stdout(tmp_path, capfd):
+    """``bench --json`` prints JSON on stdout: Mitsuba's rounding warning must not land there."""
+    pytest.importorskip("mitsuba")
+    path = tmp_path / "plane.toml"
+    path.write_text(PLANE_SCENE)
+    scene, _ = bench.prepare(path, 8)
+    r = bench.MitsubaRenderer(bench.MitsubaExport(scene, tmp_path / "mi"), "scalar_rgb", "stratified")
+    capfd.readouterr()
+    r.render(8, 1)
+    out, err = capfd.readouterr()
+    assert out == "" and "rounding to 9" in err
