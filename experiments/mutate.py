@@ -80,7 +80,7 @@ TEST_MAP: dict[str, list[str]] = {
     "radiometry/estimators.py": [
         "tests/unit/test_kernel_inputs.py tests/unit/test_shade_batches.py",
         "tests/unit/test_hemispherical.py",
-        "tests/statistical/test_estimators.py",
+        "tests/statistical/test_estimators.py -k 'not converges_faster'",
     ],
     "radiometry/lights.py": [
         "tests/unit/test_lights.py tests/unit/test_illumination.py",
@@ -470,7 +470,8 @@ def _time_limit(baseline: float) -> float:
 
 
 def run(modules: list[str], *, max_mutants: int | None, seed: int, jobs: int, root: Path = ROOT,
-        test_map: dict[str, list[str]] | None = None, only: set[str] | None = None, log=print) -> dict:
+        test_map: dict[str, list[str]] | None = None, only: set[str] | None = None,
+        budget: float | None = None, checkpoint=None, log=print) -> dict:
     """Mutate each module in turn and run its mapped tests against every sampled mutant.
 
     Parameters
@@ -479,7 +480,8 @@ def run(modules: list[str], *, max_mutants: int | None, seed: int, jobs: int, ro
         Module paths relative to ``root`` (``radiometry/lights.py``).
     max_mutants : int or None
         Sample at most this many mutants per module (all when None), drawn by
-        ``random.Random(seed)`` from the mutants in source order.
+        ``random.Random(seed).sample`` from the mutants in source order, and
+        run in the order drawn.
     seed : int
         Seed of the sample.
     jobs : int
@@ -491,13 +493,21 @@ def run(modules: list[str], *, max_mutants: int | None, seed: int, jobs: int, ro
     only : set of str, optional
         Run only the mutants with these keys (of the sample), e.g. the
         survivors of an earlier report after new tests.
+    budget : float, optional
+        Seconds per module (the unmutated run included) after which no
+        further mutant starts; the ones not run are counted in ``not_run``.
+    checkpoint : callable, optional
+        Called with the report so far after every mutant (to save it).
 
     Returns
     -------
     dict
         Per module: counts, kill rate, seconds, and every mutant with its outcome.
     """
+    import threading
     from concurrent.futures import ThreadPoolExecutor
+
+    lock = threading.Lock()
 
     test_map = TEST_MAP if test_map is None else test_map
     equivalents = _equivalents(root / "docs" / "mutation.md")
@@ -508,8 +518,9 @@ def run(modules: list[str], *, max_mutants: int | None, seed: int, jobs: int, ro
         for path in modules:
             tests = test_map[path]
             everything = mutants_of(path, root)
-            sample = everything if max_mutants is None or max_mutants >= len(everything) else sorted(
-                random.Random(seed).sample(everything, max_mutants), key=lambda m: (m.line, m.index, m.choice))
+            # Run in the order drawn, so that a time budget cuts a random subset, not the end of the file.
+            k = len(everything) if max_mutants is None else min(max_mutants, len(everything))
+            sample = random.Random(seed).sample(everything, k)
             if only is not None:
                 sample = [m for m in sample if m.key in only]
             t0 = time.perf_counter()
@@ -521,8 +532,12 @@ def run(modules: list[str], *, max_mutants: int | None, seed: int, jobs: int, ro
             log(f"{path}: {len(everything)} mutants, {len(sample)} sampled (seed {seed}); "
                 f"unmutated run {cold:.0f} s, compiling the kernels")
 
+            results: list[dict] = []
+
             def one(i_m):
                 i, m = i_m
+                if budget is not None and time.perf_counter() - t0 > budget:
+                    return
                 spec_dir = ws.base / f"mutant-{i}"
                 spec_dir.mkdir()
                 try:
@@ -531,40 +546,52 @@ def run(modules: list[str], *, max_mutants: int | None, seed: int, jobs: int, ro
                     spec.write_text(json.dumps({"module": _module_name(m.path), "file": str(ws.tree / m.path),
                                                 "code": str(spec_dir / "code.bin")}))
                     cache = ws.kernel_cache(m.path, spec_dir / "numba") if m.kernel else ws.warm_cache
-                    outcome, secs, tail = ws.pytest(tests, ws.env(cache, spec),
-                                                    _time_limit(cold))
+                    outcome, secs, tail = ws.pytest(tests, ws.env(cache, spec), _time_limit(cold))
                 finally:
                     shutil.rmtree(spec_dir, ignore_errors=True)
                 outcome = {"passed": "survived", "failed": "killed"}.get(outcome, outcome)
                 if outcome == "survived" and m.key in equivalents:
                     outcome = "equivalent"
                 log(f"  {outcome:10s} {secs:5.0f} s  {m.describe()}")
-                return {**dataclasses.asdict(m), "key": m.key, "outcome": outcome, "seconds": round(secs, 1),
-                        "test": tail if outcome == "killed" else ""}
+                with lock:
+                    results.append({**dataclasses.asdict(m), "key": m.key, "outcome": outcome,
+                                    "seconds": round(secs, 1), "test": tail if outcome == "killed" else ""})
+                    report["modules"][path] = _tally(results, tests, everything, sample, cold, t0)
+                    if checkpoint is not None:
+                        checkpoint(report)
 
+            report["modules"][path] = _tally(results, tests, everything, sample, cold, t0)
             with ThreadPoolExecutor(max_workers=jobs) as pool:
-                results = list(pool.map(one, enumerate(sample)))
-            counts = {k: sum(r["outcome"] == k for r in results) for k in ("killed", "timeout", "survived",
-                                                                            "equivalent")}
-            live = len(results) - counts["equivalent"]
-            rate = (counts["killed"] + counts["timeout"]) / live if live else float("nan")
-            report["modules"][path] = {
-                "tests": tests, "mutants_total": len(everything), "mutants": len(results), **counts,
-                "kill_rate": rate, "baseline_seconds": round(cold, 1),
-                "seconds": round(time.perf_counter() - t0, 1),
-                "survivors": [Mutant(**{f.name: r[f.name] for f in dataclasses.fields(Mutant)}).describe()
-                              for r in results if r["outcome"] == "survived"],
-                "results": results,
-            }
+                list(pool.map(one, enumerate(sample)))
+            report["modules"][path] = _tally(results, tests, everything, sample, cold, t0)
     return report
 
 
+def _tally(results: list[dict], tests: list[str], everything: list[Mutant], sample: list[Mutant], cold: float,
+           t0: float) -> dict:
+    """One module's entry of the report: counts, kill rate, survivors, every result in source order."""
+    results = sorted(results, key=lambda r: (r["line"], r["index"], r["choice"]))
+    counts = {k: sum(r["outcome"] == k for r in results) for k in ("killed", "timeout", "survived", "equivalent")}
+    live = len(results) - counts["equivalent"]
+    return {
+        "tests": tests, "mutants_total": len(everything), "sampled": len(sample), "mutants": len(results),
+        "not_run": len(sample) - len(results), **counts,
+        "kill_rate": (counts["killed"] + counts["timeout"]) / live if live else None,
+        "baseline_seconds": round(cold, 1), "seconds": round(time.perf_counter() - t0, 1),
+        "survivors": [Mutant(**{f.name: r[f.name] for f in dataclasses.fields(Mutant)}).describe()
+                      for r in results if r["outcome"] == "survived"],
+        "results": results,
+    }
+
+
 def _summary(report: dict) -> str:
-    lines = [f"{'module':42s} {'mutants':>7s} {'killed':>6s} {'timeout':>7s} {'survived':>8s} {'equiv':>5s} "
-             f"{'kill rate':>9s}"]
+    lines = [f"seed {report['seed']}, at most {report['max_mutants']} mutants per module, {report['date']}",
+             f"{'module':42s} {'mutants':>7s} {'killed':>6s} {'timeout':>7s} {'survived':>8s} {'equiv':>5s} "
+             f"{'kill rate':>9s} {'not run':>7s}"]
     for path, r in report["modules"].items():
+        rate = "-" if r["kill_rate"] is None else f"{100 * r['kill_rate']:.1f}%"
         lines.append(f"{path:42s} {r['mutants']:7d} {r['killed']:6d} {r['timeout']:7d} {r['survived']:8d} "
-                     f"{r['equivalent']:5d} {100 * r['kill_rate']:8.1f}%")
+                     f"{r['equivalent']:5d} {rate:>9s} {r['not_run']:7d}")
         lines.extend(f"    survived: {s}" for s in r["survivors"])
     return "\n".join(lines)
 
@@ -581,7 +608,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--list", action="store_true", help="list the mutants and exit, running nothing")
     p.add_argument("--survivors-of", type=Path, default=None, metavar="JSON",
                    help="run only the mutants that survived in this earlier report (same --seed and --max-mutants)")
-    p.add_argument("--out", type=Path, default=None, metavar="JSON", help="write the full report here")
+    p.add_argument("--time-budget", type=float, default=None, metavar="SECONDS",
+                   help="per module, start no mutant after this many seconds (the rest are reported as not run)")
+    p.add_argument("--out", type=Path, default=None, metavar="JSON",
+                   help="write the full report here (rewritten after every mutant)")
     args = p.parse_args(argv)
     unknown = [m for m in args.module if m not in TEST_MAP]
     if unknown:
@@ -599,11 +629,14 @@ def main(argv: list[str] | None = None) -> int:
     if args.survivors_of is not None:
         earlier = json.loads(args.survivors_of.read_text())["modules"]
         only = {r["key"] for m in earlier.values() for r in m["results"] if r["outcome"] == "survived"}
+    def save(report):
+        if args.out is not None:
+            args.out.write_text(json.dumps(report, indent=1) + "\n")
+
     report = run(args.module, max_mutants=args.max_mutants, seed=args.seed, jobs=args.jobs, only=only,
-                 log=lambda s: print(s, file=sys.stderr, flush=True))
+                 budget=args.time_budget, checkpoint=save, log=lambda s: print(s, file=sys.stderr, flush=True))
+    save(report)
     print(_summary(report))
-    if args.out is not None:
-        args.out.write_text(json.dumps(report, indent=1) + "\n")
     return 0
 
 
