@@ -63,7 +63,7 @@ ROOT = Path(__file__).resolve().parent.parent
 TEST_MAP: dict[str, list[str]] = {
     **{
         f"radiometry/brdfs/{module}.py": [
-            f"tests/unit/test_brdf_contract.py -k '{k}'",
+            f"tests/unit/test_brdf_contract.py tests/unit/test_brdf_single_row_operands.py -k '{k}'",
             *([f"{extra} -k '{k}'"] if extra else []),
             f"tests/unit/test_checks.py tests/statistical/test_brdf_properties.py -k '{k}'",
         ]
@@ -78,21 +78,25 @@ TEST_MAP: dict[str, list[str]] = {
         ]
     },
     "radiometry/estimators.py": [
-        "tests/unit/test_kernel_inputs.py tests/unit/test_shade_batches.py",
+        "tests/unit/test_kernel_inputs.py tests/unit/test_surface_point_shapes.py "
+        "tests/unit/test_ambient_and_inside_convex.py tests/unit/test_shade_batches.py",
         "tests/unit/test_hemispherical.py",
         "tests/statistical/test_estimators.py -k 'not converges_faster'",
     ],
     "radiometry/lights.py": [
-        "tests/unit/test_lights.py tests/unit/test_illumination.py",
+        "tests/unit/test_lights.py tests/unit/test_light_defaults.py tests/unit/test_illumination.py",
         "tests/unit/test_hemispherical.py tests/unit/test_brdf_phong.py",
     ],
-    "radiometry/rays.py": ["tests/unit/test_rays.py tests/unit/test_embree.py"],
+    "radiometry/rays.py": [
+        "tests/unit/test_rays.py tests/unit/test_spawn_side.py tests/unit/test_shadow_ray_batches.py "
+        "tests/unit/test_embree.py",
+    ],
     "radiometry/checks.py": [
         "tests/unit/test_cli_checks.py",
         "tests/unit/test_checks.py",
     ],
     "radiometry/fit.py": [
-        "tests/unit/test_fit.py -k 'not recovers and not waic'",
+        "tests/unit/test_fit.py tests/unit/test_fit_timing.py -k 'not recovers and not waic'",
         "tests/unit/test_fit.py -k 'recovers or waic'",
     ],
 }
