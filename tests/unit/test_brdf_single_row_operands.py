@@ -74,12 +74,15 @@ def test_sample_reuses_a_single_wo_or_u(brdf, arrays, single):
         np.testing.assert_array_equal(getattr(a, field), getattr(b, field), err_msg=field)
 
 
-def test_closed_form_albedo_is_zero_at_exactly_grazing_incidence(brdf, arrays):
+# The models with a closed-form albedo (the others return None).
+ALBEDO_CASES = [c for c in CASES if MODELS[c[0]](**c[2]).albedo(np.array([0.0, 0.0, 1.0])) is not None]
+
+
+@pytest.mark.parametrize("name, i, params", ALBEDO_CASES, ids=[f"{n}-{i}" for n, i, _ in ALBEDO_CASES])
+def test_closed_form_albedo_is_zero_at_exactly_grazing_incidence(name, i, params, arrays):
     """eval(wo, wi) = 0 for every wi when cos θo = 0, so ρ(wo) = ∫ f cos θi dωi = 0 there."""
+    brdf = MODELS[name](**params)
     _, wi = arrays
     grazing = np.array([1.0, 0.0, 0.0])
-    albedo = brdf.albedo(grazing)
-    if albedo is None:
-        pytest.skip(f"{brdf.name} has no closed-form albedo")
     np.testing.assert_array_equal(brdf.eval(grazing, wi), 0.0)
-    np.testing.assert_array_equal(albedo, 0.0)
+    np.testing.assert_array_equal(brdf.albedo(grazing), 0.0)
