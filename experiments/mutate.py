@@ -52,7 +52,7 @@ import tempfile
 import time
 from pathlib import Path
 
-__all__ = ["KINDS", "TEST_MAP", "Mutant", "mutants_of", "run", "main"]
+__all__ = ["KINDS", "TEST_MAP", "Mutant", "main", "mutants_of", "run"]
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -78,8 +78,8 @@ TEST_MAP: dict[str, list[str]] = {
         ]
     },
     "radiometry/estimators.py": [
-        "tests/unit/test_kernel_inputs.py tests/unit/test_surface_point_shapes.py "
-        "tests/unit/test_ambient_and_inside_convex.py tests/unit/test_shade_batches.py",
+        ("tests/unit/test_kernel_inputs.py tests/unit/test_surface_point_shapes.py "
+         "tests/unit/test_ambient_and_inside_convex.py tests/unit/test_shade_batches.py"),
         "tests/unit/test_hemispherical.py",
         "tests/statistical/test_estimators.py -k 'not converges_faster'",
     ],
@@ -88,8 +88,8 @@ TEST_MAP: dict[str, list[str]] = {
         "tests/unit/test_hemispherical.py tests/unit/test_brdf_phong.py",
     ],
     "radiometry/rays.py": [
-        "tests/unit/test_rays.py tests/unit/test_spawn_side.py tests/unit/test_shadow_ray_batches.py "
-        "tests/unit/test_embree.py",
+        ("tests/unit/test_rays.py tests/unit/test_spawn_side.py tests/unit/test_shadow_ray_batches.py "
+         "tests/unit/test_embree.py"),
     ],
     "radiometry/checks.py": [
         "tests/unit/test_cli_checks.py",
@@ -463,7 +463,7 @@ def _equivalents(path: Path) -> dict[str, str]:
     if not path.is_file():
         return {}
     out = {}
-    for m in re.finditer(r"^- `([^`]+ -> [^`]+)`\s*[-:—]\s*(.+)$", path.read_text(), re.M):
+    for m in re.finditer(r"^- `([^`]+ -> [^`]+)`\s*[-:—]\s*(.+)$", path.read_text(), re.MULTILINE):
         out[m.group(1)] = m.group(2).strip()
     return out
 
@@ -590,8 +590,8 @@ def _tally(results: list[dict], tests: list[str], everything: list[Mutant], samp
 
 def _summary(report: dict) -> str:
     lines = [f"seed {report['seed']}, at most {report['max_mutants']} mutants per module, {report['date']}",
-             f"{'module':42s} {'mutants':>7s} {'killed':>6s} {'timeout':>7s} {'survived':>8s} {'equiv':>5s} "
-             f"{'kill rate':>9s} {'not run':>7s}"]
+             (f"{'module':42s} {'mutants':>7s} {'killed':>6s} {'timeout':>7s} {'survived':>8s} {'equiv':>5s} "
+              f"{'kill rate':>9s} {'not run':>7s}")]
     for path, r in report["modules"].items():
         rate = "-" if r["kill_rate"] is None else f"{100 * r['kill_rate']:.1f}%"
         lines.append(f"{path:42s} {r['mutants']:7d} {r['killed']:6d} {r['timeout']:7d} {r['survived']:8d} "

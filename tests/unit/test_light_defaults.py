@@ -9,8 +9,16 @@ here with one built from the documented values, through what it emits.
 import numpy as np
 import pytest
 
-from radiometry.lights import (AmbientLight, DirectionalLight, DomeLight, EnvMapLight, Heuristic,
-                               InverseSquare, PointLight, SkyLight)
+from radiometry.lights import (
+    AmbientLight,
+    DirectionalLight,
+    DomeLight,
+    EnvMapLight,
+    Heuristic,
+    InverseSquare,
+    PointLight,
+    SkyLight,
+)
 
 # Directions on both halves of the sphere and on the horizon (seed 3).
 _rng = np.random.default_rng(3)
