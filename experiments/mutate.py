@@ -63,7 +63,8 @@ ROOT = Path(__file__).resolve().parent.parent
 TEST_MAP: dict[str, list[str]] = {
     **{
         f"radiometry/brdfs/{module}.py": [
-            f"tests/unit/test_brdf_contract.py tests/unit/test_brdf_single_row_operands.py -k '{k}'",
+            (f"tests/unit/test_brdf_contract.py tests/unit/test_brdf_single_row_operands.py "
+             f"tests/unit/test_closed_form_albedo.py -k '{k}'"),
             *([f"{extra} -k '{k}'"] if extra else []),
             f"tests/unit/test_checks.py tests/statistical/test_brdf_properties.py -k '{k}'",
         ]
