@@ -27,6 +27,7 @@ __all__ = ["retain_freed_memory"]
 
 # mallopt parameter numbers, from glibc's <malloc.h>.
 _M_TRIM_THRESHOLD, _M_TOP_PAD, _M_MMAP_THRESHOLD = -1, -2, -3
+_C_INT_MAX = 2**31 - 1
 
 
 def retain_freed_memory(mmap_threshold: int = 32 << 20, trim: int = 128 << 20, top_pad: int = 16 << 20) -> bool:
@@ -41,11 +42,25 @@ def retain_freed_memory(mmap_threshold: int = 32 << 20, trim: int = 128 << 20, t
     top_pad : int
         Bytes of extra heap obtained on each growth.
 
+    Each is in [0, 2**31 - 1]: mallopt takes a C int, and ctypes would wrap
+    a larger value silently (4 GiB becomes 0, which mallopt accepts).
+
     Returns
     -------
     bool
         Whether all three settings took effect (False off Linux/glibc).
+
+    Raises
+    ------
+    ValueError
+        If a setting is not an integer in [0, 2**31 - 1].
     """
+    settings = ((_M_MMAP_THRESHOLD, mmap_threshold), (_M_TRIM_THRESHOLD, trim), (_M_TOP_PAD, top_pad))
+    for name, value in zip(("mmap_threshold", "trim", "top_pad"), (mmap_threshold, trim, top_pad)):
+        # Checked here, not with radiometry.validation: the CLI calls this before
+        # any verb, and `--help` must not import numpy.
+        if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= _C_INT_MAX:
+            raise ValueError(f"{name} must be an integer in [0, 2**31 - 1] bytes (a C int), got {value!r}")
     if not sys.platform.startswith("linux"):
         return False
     try:
@@ -54,5 +69,4 @@ def retain_freed_memory(mmap_threshold: int = 32 << 20, trim: int = 128 << 20, t
     except (OSError, AttributeError):  # musl and other C libraries have no mallopt
         return False
     mallopt.argtypes, mallopt.restype = [ctypes.c_int, ctypes.c_int], ctypes.c_int
-    return all(mallopt(param, value) == 1 for param, value in
-               ((_M_MMAP_THRESHOLD, mmap_threshold), (_M_TRIM_THRESHOLD, trim), (_M_TOP_PAD, top_pad)))
+    return all(mallopt(param, value) == 1 for param, value in settings)

@@ -27,7 +27,7 @@ from __future__ import annotations
 import numpy as np
 
 from .jit import kernel
-from .validation import as_array, describe
+from .validation import as_array, as_vectors, check_unit, describe
 
 __all__ = ["Distribution1D", "Distribution2D", "invert_2d"]
 
@@ -206,7 +206,9 @@ class Distribution1D:
 
         Parameters
         ----------
-        u : (...) array_like of float in [0, 1)
+        u : (...) array_like of float in [0, 1]
+            Outside [0, 1] (or NaN) is an error: the table's inverse would
+            clamp it into the first or last bin.
 
         Returns
         -------
@@ -217,13 +219,13 @@ class Distribution1D:
         bin : (...) int64
             The bin ``x`` lies in.
         """
-        u = np.asarray(u, dtype=np.float64)
+        u = check_unit("u", u)
         x, pdf, j = _sample_1d(self.cdf, self._density, np.ascontiguousarray(u).reshape(-1))
         return x.reshape(u.shape), pdf.reshape(u.shape), j.reshape(u.shape)
 
     def pdf(self, x) -> np.ndarray:
-        """Density ``p(x)`` (1/unit x) at ``x`` ``(...)``; 0 outside [0, 1)."""
-        x = np.asarray(x, dtype=np.float64)
+        """Density ``p(x)`` (1/unit x) at finite ``x`` ``(...)``; 0 outside [0, 1)."""
+        x = as_array("x", x)
         n = len(self.func)
         inside = (x >= 0.0) & (x < 1.0)
         j = np.clip(np.floor(np.where(inside, x, 0.0) * n).astype(np.int64), 0, n - 1)
@@ -272,7 +274,7 @@ class Distribution2D:
         return self.func.shape
 
     def sample_continuous(self, u) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Map ``u`` ``(..., 2)`` in [0, 1)² to points of the density.
+        """Map ``u`` ``(..., 2)`` in [0, 1]² to points of the density.
 
         ``u[..., 0]`` drives the column within the row, ``u[..., 1]`` the row,
         so ``(x, y)`` follows the same axis order as ``u``.
@@ -285,18 +287,16 @@ class Distribution2D:
         texel : (..., 2) int64
             ``(row, col)`` of the cell the point lies in.
         """
-        u = np.asarray(u, dtype=np.float64)
-        if u.ndim == 0 or u.shape[-1] < 2:
-            raise IndexError(f"u must have shape (..., 2), got shape {u.shape}")
+        # A third column would be dropped unseen: the shape must be exact.
+        u = check_unit("u", as_vectors("u", u, dim=2))
         lead = u.shape[:-1]
-        # Columns past the second do not drive the sample.
-        pairs = np.ascontiguousarray(u[..., :2]).reshape(-1, 2)
+        pairs = np.ascontiguousarray(u).reshape(-1, 2)
         xy, pdf, texel = _sample_2d(self.marginal.cdf, self.cond_cdf, self._density, pairs)
         return xy.reshape(lead + (2,)), pdf.reshape(lead), texel.reshape(lead + (2,))
 
     def pdf(self, xy) -> np.ndarray:
-        """Joint density at points ``xy`` ``(..., 2)``; 0 outside [0, 1)²."""
-        xy = np.asarray(xy, dtype=np.float64)
+        """Joint density at finite points ``xy`` ``(..., 2)``; 0 outside [0, 1)²."""
+        xy = as_vectors("xy", xy, dim=2)
         n_rows, n_cols = self.func.shape
         x, y = xy[..., 0], xy[..., 1]
         inside = (x >= 0.0) & (x < 1.0) & (y >= 0.0) & (y < 1.0)

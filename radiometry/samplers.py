@@ -24,6 +24,8 @@ import warnings
 import numpy as np
 from scipy.stats import qmc
 
+from .validation import non_negative_int, positive_int
+
 __all__ = ["KINDS", "points", "point_sets", "as_generator", "stratified", "sobol", "independent"]
 
 KINDS = ("independent", "stratified", "sobol")
@@ -33,15 +35,23 @@ def as_generator(seed) -> np.random.Generator:
     """A ``numpy.random.Generator`` from an int seed, a SeedSequence or a Generator."""
     if isinstance(seed, np.random.Generator):
         return seed
-    if seed is None or isinstance(seed, (int, np.integer, np.random.SeedSequence)):
+    # A bool is an int to Python, but True as a seed is a mistake, not seed 1.
+    if seed is None or (isinstance(seed, (int, np.integer, np.random.SeedSequence))
+                        and not isinstance(seed, (bool, np.bool_))):
         if isinstance(seed, (int, np.integer)) and seed < 0:
             raise ValueError(f"seed must be a non-negative integer, got {seed}")
         return np.random.default_rng(seed)
     raise ValueError(f"seed must be an int or a numpy Generator, got {seed!r}")
 
 
+def _shape(n, d) -> tuple[int, int]:
+    """The checked point count ``n >= 0`` and dimension ``d >= 1``."""
+    return non_negative_int("n", n), positive_int("d", d)
+
+
 def independent(n: int, d: int, rng: np.random.Generator) -> np.ndarray:
     """``n`` independent uniform points in [0, 1)^d, shape ``(n, d)``."""
+    n, d = _shape(n, d)
     return rng.random((n, d))
 
 
@@ -63,6 +73,8 @@ def stratified(n: int, d: int, rng: np.random.Generator, sets: int = 1) -> np.nd
     dimension gets 1D jitter. With ``sets > 1``, that many independent sets
     are drawn at once.
     """
+    n, d = _shape(n, d)
+    sets = positive_int("sets", sets)
     out = np.empty((sets, n, d))
     if n == 0:
         return out if sets > 1 else out[0]
@@ -92,6 +104,7 @@ def sobol(n: int, d: int, rng: np.random.Generator) -> np.ndarray:
     (the estimate stays unbiased) but converge more slowly, so estimators
     pick power-of-two chunks.
     """
+    n, d = _shape(n, d)
     engine = qmc.Sobol(d, scramble=True, seed=rng)
     with warnings.catch_warnings():
         # scipy warns on non-power-of-two n; the docstring states the trade-off.
@@ -116,13 +129,13 @@ def points(kind: str, n: int, d: int, rng) -> np.ndarray:
     -------
     (n, d) float64 in [0, 1)
     """
+    return _KIND_FUNCS[_kind(kind)](n, d, as_generator(rng))
+
+
+def _kind(kind) -> str:
     if kind not in _KIND_FUNCS:
         raise ValueError(f"sampler must be one of {', '.join(KINDS)}, got {kind!r}")
-    if not isinstance(n, (int, np.integer)) or n < 0:
-        raise ValueError(f"n must be a non-negative integer, got {n!r}")
-    if not isinstance(d, (int, np.integer)) or d < 1:
-        raise ValueError(f"d must be a positive integer, got {d!r}")
-    return _KIND_FUNCS[kind](int(n), int(d), as_generator(rng))
+    return kind
 
 
 def point_sets(kind: str, sets: int, n: int, d: int, rng) -> np.ndarray:
@@ -133,10 +146,14 @@ def point_sets(kind: str, sets: int, n: int, d: int, rng) -> np.ndarray:
     each block of a power-of-two length of a Sobol' (t, s)-sequence is
     itself a (t, m, s)-net, so every set is well balanced, and drawing them
     from one engine costs one scramble instead of one per set.
+    ``sets >= 0``, ``n >= 0`` and ``d >= 1`` are integers.
     """
-    if kind not in _KIND_FUNCS:
-        raise ValueError(f"sampler must be one of {', '.join(KINDS)}, got {kind!r}")
+    kind = _kind(kind)
+    sets = non_negative_int("sets", sets)
+    n, d = _shape(n, d)
     rng = as_generator(rng)
+    if sets == 0:
+        return np.empty((0, n, d))
     if kind == "independent":
         return rng.random((sets, n, d))
     if kind == "stratified":

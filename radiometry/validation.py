@@ -24,7 +24,9 @@ __all__ = [
     "as_vectors",
     "as_directions",
     "check_range",
+    "check_unit",
     "positive_int",
+    "non_negative_int",
     "unit3",
     "broadcast",
     "describe",
@@ -58,6 +60,9 @@ def as_array(name: str, value, *, dtype=np.float64, finite: bool = True) -> np.n
     -------
     ndarray of ``dtype``.
     """
+    if np.iscomplexobj(value):
+        # numpy would drop the imaginary part with only a ComplexWarning.
+        raise ValueError(f"{name} must be real, got complex {describe(value)}")
     try:
         arr = np.asarray(value, dtype=dtype)
     except (TypeError, ValueError) as exc:
@@ -264,8 +269,17 @@ def _kernel_operand(arr: np.ndarray) -> np.ndarray:
 
 def positive_int(name: str, value) -> int:
     """``value`` as an int >= 1 (numpy integers too; bools and floats refused)."""
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) or value < 1:
-        raise ValueError(f"{name} must be a positive integer, got {value!r}")
+    return _int_at_least(name, value, 1, "a positive")
+
+
+def non_negative_int(name: str, value) -> int:
+    """``value`` as an int >= 0 (numpy integers too; bools and floats refused)."""
+    return _int_at_least(name, value, 0, "a non-negative")
+
+
+def _int_at_least(name: str, value, minimum: int, what: str) -> int:
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) or value < minimum:
+        raise ValueError(f"{name} must be {what} integer, got {value!r}")
     return int(value)
 
 
@@ -298,6 +312,29 @@ def check_range(
         )
         raise ValueError(f"{name} must be in {interval}, got {_fmt(float(bad))}")
     return arr
+
+
+def check_unit(name: str, value) -> np.ndarray:
+    """``value`` as float64, checked to lie in the closed unit interval [0, 1].
+
+    For the uniform numbers that drive warps and table samplers: one
+    compiled pass on valid input, the message of :func:`check_range` (which
+    also rejects NaN and inf) otherwise.
+    """
+    arr = as_array(name, value, finite=False)
+    if not arr.size or _all_in_unit(_kernel_operand(arr).reshape(-1)):
+        return arr
+    return check_range(name, arr, 0.0, 1.0)
+
+
+@kernel
+def _all_in_unit(x):
+    """Whether every element of ``x`` (M,) lies in [0, 1]; NaN does not."""
+    ok = True
+    for i in range(x.shape[0]):
+        # One non-short-circuit test per element lets LLVM vectorize the loop.
+        ok &= (x[i] >= 0.0) & (x[i] <= 1.0)
+    return ok
 
 
 def broadcast(**arrays) -> tuple[np.ndarray, ...]:

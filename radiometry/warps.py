@@ -4,7 +4,9 @@ Every warp comes as a pair: ``square_to_X(u)`` maps points ``u`` of shape
 ``(..., 2)`` in [0, 1)^2 to the domain, and ``square_to_X_pdf(v)`` is the
 density of the result with respect to the domain's measure (solid angle for
 directions, area for disks and triangles). The density is exact, so the
-chi-square tests of the lab can compare histograms against it.
+chi-square tests of the lab can compare histograms against it. A ``u``
+outside [0, 1]², a third column of ``u`` or a NaN direction is a
+``ValueError``, not a point off the domain or a density of 0.
 
 The warps and densities the estimators call per sample run as compiled
 kernels over rows ``(M, 2)`` or ``(M, 3)``.
@@ -24,7 +26,7 @@ import numpy as np
 
 from .jit import kernel
 from .trig import cis_turns, sincos_quarter
-from .validation import as_rows
+from .validation import as_rows, as_vectors, check_range, check_unit
 
 __all__ = [
     "split_unit",
@@ -47,15 +49,21 @@ _INV_2PI = 0.5 / np.pi
 _INV_4PI = 0.25 / np.pi
 
 
-def _square_rows(u) -> tuple[tuple[int, ...], list[np.ndarray]]:
-    """Points ``u`` ``(..., >= 2)`` of the unit square as kernel rows ``(M, 2)``.
+def _square_points(u) -> np.ndarray:
+    """Points ``u`` ``(..., 2)`` of the closed unit square [0, 1]², checked.
 
-    Components after the first two are ignored, as the warps always did.
+    A third component would be dropped unseen and a number outside [0, 1]
+    maps off the domain (a "direction" of length 2), so both are errors.
     """
-    u = np.asarray(u, dtype=np.float64)
-    if u.ndim == 0 or u.shape[-1] < 2:
+    u = check_unit("u", u)
+    if u.ndim == 0 or u.shape[-1] != 2:
         raise ValueError(f"u must have shape (..., 2), got shape {u.shape}")
-    return as_rows(u[..., :2])
+    return u
+
+
+def _square_rows(u) -> tuple[tuple[int, ...], list[np.ndarray]]:
+    """Checked points ``u`` ``(..., 2)`` (:func:`_square_points`) as kernel rows ``(M, 2)``."""
+    return as_rows(_square_points(u))
 
 
 @kernel(inline="always")
@@ -78,6 +86,8 @@ def _direction_pdf(v, z_min, value, *, cosine: bool = False) -> np.ndarray:
     -------
     (...) float, in 1/sr.
     """
+    # NaN fails the unit-length test and would come out as density 0.
+    v = as_vectors("v", v)
     z_min = np.asarray(z_min, dtype=np.float64)[..., None]
     value = np.asarray(value, dtype=np.float64)[..., None]
     lead, (v, z_min, value) = as_rows(v, z_min, value, dims=(3, 1, 1))
@@ -163,7 +173,8 @@ def cosine_point(u0, u1):
 
 
 def square_to_uniform_disk_concentric_pdf(p: np.ndarray) -> np.ndarray:
-    """Area density 1/π inside the unit disk, 0 outside."""
+    """Area density 1/π inside the unit disk, 0 outside, at points ``p`` ``(..., 2)`` (finite)."""
+    p = as_vectors("p", p, dim=2)
     r2 = p[..., 0] ** 2 + p[..., 1] ** 2
     return np.where(r2 <= 1.0 + 1e-12, _INV_PI, 0.0)
 
@@ -238,6 +249,11 @@ def square_to_cosine_hemisphere_pdf(v: np.ndarray) -> np.ndarray:
     return _direction_pdf(v, -np.inf, _INV_PI, cosine=True)
 
 
+def _cos_cutoff(value) -> np.ndarray:
+    """The cone's ``cos_cutoff`` in [-1, 1): at 1 the cone is empty and its density infinite."""
+    return check_range("cos_cutoff", value, -1.0, 1.0, high_open=True)
+
+
 def square_to_uniform_cone(u: np.ndarray, cos_cutoff) -> np.ndarray:
     """Uniform directions in the cone about +z with cos of half-angle ``cos_cutoff``.
 
@@ -246,7 +262,8 @@ def square_to_uniform_cone(u: np.ndarray, cos_cutoff) -> np.ndarray:
     u : (..., 2) float
     cos_cutoff : float or (...) float in [-1, 1)
     """
-    cos_cutoff = np.asarray(cos_cutoff, dtype=np.float64)
+    u = _square_points(u)
+    cos_cutoff = _cos_cutoff(cos_cutoff)
     one_minus = 1.0 - cos_cutoff
     z = 1.0 - u[..., 0] * one_minus
     # sin² θ = (1 - z)(1 + z) with 1 - z = u (1 - cos_cutoff) computed without cancellation.
@@ -257,7 +274,7 @@ def square_to_uniform_cone(u: np.ndarray, cos_cutoff) -> np.ndarray:
 
 def square_to_uniform_cone_pdf(v: np.ndarray, cos_cutoff) -> np.ndarray:
     """Solid-angle density 1 / (2π (1 − cos_cutoff)) inside the cone, 0 outside."""
-    cos_cutoff = np.asarray(cos_cutoff, dtype=np.float64)
+    cos_cutoff = _cos_cutoff(cos_cutoff)
     return _direction_pdf(v, cos_cutoff, _INV_2PI / (1.0 - cos_cutoff))
 
 
@@ -267,6 +284,7 @@ def square_to_uniform_triangle(u: np.ndarray) -> np.ndarray:
     Uses the fold-free map of Heitz (2019), "A Low-Distortion Map Between
     Triangle and Square", which keeps stratification.
     """
+    u = _square_points(u)
     u0 = u[..., 0]
     u1 = u[..., 1]
     upper = u1 > u0
@@ -276,7 +294,8 @@ def square_to_uniform_triangle(u: np.ndarray) -> np.ndarray:
 
 
 def square_to_uniform_triangle_pdf(b: np.ndarray) -> np.ndarray:
-    """Area density 2 on the reference triangle of area 1/2, 0 outside."""
+    """Area density 2 on the reference triangle of area 1/2, 0 outside, at ``b`` ``(..., 2)`` (finite)."""
+    b = as_vectors("b", b, dim=2)
     inside = (b[..., 0] >= 0.0) & (b[..., 1] >= 0.0) & (b[..., 0] + b[..., 1] <= 1.0 + 1e-12)
     return np.where(inside, 2.0, 0.0)
 
@@ -287,9 +306,22 @@ def split_unit(u0: np.ndarray, p_first) -> tuple[np.ndarray, np.ndarray]:
     Returns the boolean choice and ``u0`` rescaled to [0, 1) within the
     chosen branch, so one uniform number both chooses (a BRDF lobe, a light's
     half) and still drives the warp that follows (pbrt's sample remapping).
+
+    Parameters
+    ----------
+    u0 : (...) array_like of float in [0, 1]
+    p_first : (...) array_like of float in [0, 1]
+        Broadcast against ``u0``. A probability outside [0, 1] is an error,
+        not clipped: it would choose with the wrong odds while every weight
+        still divided by the stated ones.
+
+    Returns
+    -------
+    first : (...) bool
+    remapped : (...) float in [0, 1)
     """
     lead, (u0, p_first) = as_rows(
-        np.asarray(u0, dtype=np.float64)[..., None], np.asarray(p_first, dtype=np.float64)[..., None]
+        check_unit("u0", u0)[..., None], check_range("p_first", p_first, 0.0, 1.0)[..., None]
     )
     m = math.prod(lead)
     first = np.empty(m, dtype=np.bool_)
