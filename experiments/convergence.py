@@ -364,8 +364,9 @@ def run(ctx) -> dict:
     names = list(cfg.get("configs", CONFIGS))
     t_start = time.perf_counter()
     jobs = [(name, cfg, ctx.seed, list(CONFIGS).index(name)) for name in names]
-    if ctx.jobs > 1 and len(jobs) > 1:
-        with ProcessPoolExecutor(max_workers=min(ctx.jobs, len(jobs))) as pool:
+    workers = ctx.workers(len(jobs))
+    if workers > 1:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
             outs = list(pool.map(_run_config_star, jobs))
     else:
         outs = [run_config(*j) for j in jobs]

@@ -126,8 +126,9 @@ def _sweep_point(task):
     return {"albedo": a, "stderr": e, "samples": int(res.samples), "check": ec.to_dict()}
 
 
-def _map(fn, tasks, jobs: int):
-    if jobs > 1 and len(tasks) > 1:
+def _map(fn, tasks, ctx):
+    jobs = ctx.workers(len(tasks))
+    if jobs > 1:
         with ProcessPoolExecutor(max_workers=jobs) as pool:
             return list(pool.map(fn, tasks))
     return [fn(t) for t in tasks]
@@ -240,7 +241,7 @@ def run(ctx) -> dict:
             tasks.append((model, params, thetas, cfg["samples"], cfg["check_samples"], [ctx.seed, k, j]))
             index.append((k, j))
     t0 = time.perf_counter()
-    out = _map(_sweep_point, tasks, ctx.jobs)
+    out = _map(_sweep_point, tasks, ctx)
     times["sweeps"] = time.perf_counter() - t0
     data = {k: {} for k in active}
     for (k, j), d in zip(index, out):

@@ -152,8 +152,9 @@ def run(ctx) -> dict:
     for child in np.random.SeedSequence(cov_seed).spawn(preset["datasets"]):
         d, f = child.generate_state(2)
         jobs.append((angles, int(d), int(f), preset["coverage_walkers"], preset["coverage_steps"]))
-    if ctx.jobs > 1:
-        with ProcessPoolExecutor(max_workers=ctx.jobs) as pool:
+    workers = ctx.workers(len(jobs))
+    if workers > 1:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
             outcomes = list(pool.map(_coverage_one, jobs))
     else:
         outcomes = [_coverage_one(j) for j in jobs]

@@ -29,6 +29,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 from radiometry import __version__  # noqa: E402
 from radiometry.io import atomic_path, lock_folder, write_json, write_text  # noqa: E402
+from radiometry.validation import non_negative_int, positive_int  # noqa: E402
 
 from . import MODULES, load, names  # noqa: E402
 from .reproducibility import bound_for  # noqa: E402
@@ -56,12 +57,16 @@ class Context:
     out : Path
         The experiment's (staging) output folder.
     jobs : int
-        Worker processes for independent sweep points.
+        Worker processes for independent sweep points; an experiment asks
+        for them through :meth:`workers`.
     figures : list of dict
         Figures saved so far, ``{"file", "caption"}``.
     jobs_read : bool
         Whether the experiment has looked at ``jobs``: one that never does
         runs serially, and the runner says so rather than ignore ``--jobs``.
+    notes : list of str
+        What the run did differently from what was asked (``--jobs`` it
+        could not use); passed to ``log`` and written to ``results.json``.
     """
 
     quick: bool
@@ -70,11 +75,32 @@ class Context:
     jobs: int = 1
     figures: list = field(default_factory=list)
     jobs_read: bool = field(default=False, compare=False, repr=False)
+    notes: list = field(default_factory=list)
 
     def __getattribute__(self, name):
         if name == "jobs":
             object.__setattr__(self, "jobs_read", True)
         return object.__getattribute__(self, name)
+
+    def __post_init__(self):
+        # Checked here as the CLI checks its flags, for runs started from Python:
+        # quick="no" would be truthy, and jobs=0 would quietly mean one process.
+        if not isinstance(self.quick, bool):
+            raise ValueError(f"quick must be True or False, got {self.quick!r}")
+        non_negative_int("seed", self.seed)
+        # Through __dict__: reading self.jobs here would count as the experiment reading it.
+        positive_int("jobs", self.__dict__["jobs"])
+
+    def workers(self, tasks: int) -> int:
+        """Worker processes for ``tasks`` independent tasks: ``min(jobs, tasks)``.
+
+        More ``--jobs`` than tasks is noted, not silently capped.
+        """
+        n = max(min(self.jobs, tasks), 1)
+        if self.jobs > n:
+            self.notes.append(f"note: --jobs {self.jobs}: this sweep has {tasks} independent "
+                              f"task(s), so {n} worker process(es) ran")
+        return n
 
     def figure(self, fig, name: str, caption: str) -> str:
         """Save a matplotlib figure as ``<name>.png`` and record its caption."""
@@ -124,13 +150,16 @@ def _run_locked(mod, name: str, *, quick: bool, seed: int, out: Path, jobs: int,
     if notice:
         log(notice)
     staging = out / f".{name}.partial"
-    staging.mkdir()
+    # Before mkdir: bad options must not leave a staging folder behind.
     ctx = Context(quick=quick, seed=seed, out=staging, jobs=jobs)
+    staging.mkdir()
     t0 = time.perf_counter()
     results = mod.run(ctx)
     elapsed = time.perf_counter() - t0
     if jobs > 1 and not ctx.jobs_read:
-        log(f"note: '{name}' runs in one process; --jobs {jobs} was not used")
+        ctx.notes.append(f"note: '{name}' runs in one process; --jobs {jobs} was not used")
+    for note in ctx.notes:
+        log(note)
     record = {
         "name": name,
         "description": mod.DESCRIPTION,
@@ -143,6 +172,9 @@ def _run_locked(mod, name: str, *, quick: bool, seed: int, out: Path, jobs: int,
         "headline": results.pop("headline", {}),
         "results": results,
     }
+    if ctx.notes:
+        # Only when there are notes, so a plain run's results.json is unchanged.
+        record["notes"] = ctx.notes
     # Wall time is reported but kept out of results.json so equal seeds give equal files.
     write_json(staging / "results.json", record)
     final = out / name

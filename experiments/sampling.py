@@ -117,8 +117,9 @@ def _hist_task(task):
             "passed": bool(res.passed), "mass": float(res.mass), "reason": res.reason}
 
 
-def _map(fn, tasks, jobs: int):
-    if jobs > 1 and len(tasks) > 1:
+def _map(fn, tasks, ctx):
+    jobs = ctx.workers(len(tasks))
+    if jobs > 1:
         with ProcessPoolExecutor(max_workers=jobs) as pool:
             return list(pool.map(fn, tasks))
     return [fn(t) for t in tasks]
@@ -238,7 +239,7 @@ def run(ctx) -> dict:
     t0 = time.perf_counter()
     tasks = [(n, p, t, cfg["n"], n_tests, [ctx.seed, i, j])
              for i, (n, p) in enumerate(moderate) for j, t in enumerate(thetas)]
-    flat = _map(_chi2_task, tasks, ctx.jobs)
+    flat = _map(_chi2_task, tasks, ctx)
     table = [flat[i * len(thetas):(i + 1) * len(thetas)] for i in range(len(moderate))]
     times["chi2"] = time.perf_counter() - t0
 
@@ -246,7 +247,7 @@ def run(ctx) -> dict:
     cases = [(i, t) for i, t in HISTOGRAMS][: cfg["max_histograms"]]
     htasks = [(MODERATE[i][0], MODERATE[i][1], t, cfg["hist_n"], cfg["hist_grid"], [ctx.seed, 1000 + k])
               for k, (i, t) in enumerate(cases)]
-    hists = _map(_hist_task, htasks, ctx.jobs)
+    hists = _map(_hist_task, htasks, ctx)
     times["histograms"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()

@@ -202,8 +202,9 @@ def _closed_forms(seed) -> list[dict]:
     return rows
 
 
-def _map(fn, tasks, jobs: int):
-    if jobs > 1 and len(tasks) > 1:
+def _map(fn, tasks, ctx):
+    jobs = ctx.workers(len(tasks))
+    if jobs > 1:
         with ProcessPoolExecutor(max_workers=jobs) as pool:
             return list(pool.map(fn, tasks))
     return [fn(t) for t in tasks]
@@ -343,7 +344,7 @@ def run(ctx) -> dict:
     cfg = config(ctx)
     times = {}
     t0 = time.perf_counter()
-    grid = _map(_grid_task, [(name, cfg["albedo_samples"], cfg["grid_sets"], ctx.seed) for name in MODELS], ctx.jobs)
+    grid = _map(_grid_task, [(name, cfg["albedo_samples"], cfg["grid_sets"], ctx.seed) for name in MODELS], ctx)
     times["grid"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
@@ -357,7 +358,7 @@ def run(ctx) -> dict:
     if have_mp:
         names = [n for n in MODELS if any(hardcases.has_reference(MODELS[n](**p)) for p in hardcases.parameter_sets(n))]
         for rows in _map(_reference_task, [(n, cfg["reference"], cfg["max_sets"], cfg["reference_pairs"], cfg["dps"])
-                                            for n in names], ctx.jobs):
+                                            for n in names], ctx):
             refs.extend(rows)
     closed = _closed_forms(ctx.seed)
     times["references"] = time.perf_counter() - t0
