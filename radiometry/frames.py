@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .jit import kernel
-from .validation import as_directions, as_rows
+from .validation import as_array, as_directions, as_rows, as_vectors
 
 __all__ = [
     "Frame",
@@ -50,7 +50,11 @@ def _shaped(out: np.ndarray, lead: tuple[int, ...]):
 
 
 def dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Dot product over the last axis: ``(..., 3), (..., 3) -> (...)``."""
+    """Dot product over the last axis: ``(..., d), (..., d) -> (...)``, the same ``d`` for both."""
+    a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+    if a.shape[-1:] != b.shape[-1:] or not a.ndim:
+        # as_rows would stretch a length-1 axis: dot([2], [1, 2, 3]) would be 12.
+        raise ValueError(f"a and b must be vectors of one length, got shapes {a.shape} and {b.shape}")
     lead, (a, b) = as_rows(a, b)
     out = np.empty(math.prod(lead))
     _dot_rows(a, b, out)
@@ -134,9 +138,18 @@ def coordinate_system(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     ----------
     Duff et al. (2017), "Building an Orthonormal Basis, Revisited", Listing 3.
     """
-    lead, (n,) = as_rows(n, dims=3)
+    lead, (n,) = as_rows(_vec3("n", n), dims=3)
     s, t = _basis(n, _NO_TANGENT)
     return s.reshape(lead + (3,)), t.reshape(lead + (3,))
+
+
+def _vec3(name: str, v) -> np.ndarray:
+    """``v`` as float64 ``(..., 3)``, its shape checked (not its values: NaN propagates).
+
+    :func:`~radiometry.validation.as_rows` stretches a trailing axis of
+    length 1, which would read ``[0.5]`` as the vector (0.5, 0.5, 0.5).
+    """
+    return as_vectors(name, v, finite=False)
 
 
 # A zero tangent hint has no projection, so _frame_rows takes the Duff basis.
@@ -233,10 +246,15 @@ class Frame:
         ----------
         normal, tangent : (..., 3) float
             Broadcastable; need not be unit length. ``tangent`` may be zero
-            where no tangent is known.
+            where no tangent is known (a scalar 0 for all points); it must
+            be finite (a NaN hint would quietly give the frame of
+            :meth:`from_normal`).
         """
         n = as_directions("normal", normal)
-        lead, (rows, hint) = as_rows(n, tangent, dims=3)
+        hint = as_array("tangent", tangent)
+        if hint.ndim:
+            hint = as_vectors("tangent", hint)
+        lead, (rows, hint) = as_rows(n, hint, dims=3)
         m = math.prod(lead)
         if rows.shape[0] != m:
             # One normal for many hints: the frame stores a normal per point.
@@ -247,14 +265,14 @@ class Frame:
 
     def to_local(self, v: np.ndarray) -> np.ndarray:
         """World vectors ``(..., 3)`` expressed in this frame."""
-        lead, rows = as_rows(v, self.s, self.t, self.n, dims=3)
+        lead, rows = as_rows(_vec3("v", v), self.s, self.t, self.n, dims=3)
         out = np.empty((math.prod(lead), 3))
         _to_local_rows(*rows, out)
         return out.reshape(lead + (3,))
 
     def to_world(self, v: np.ndarray) -> np.ndarray:
         """Local vectors ``(..., 3)`` expressed in world coordinates."""
-        lead, rows = as_rows(v, self.s, self.t, self.n, dims=3)
+        lead, rows = as_rows(_vec3("v", v), self.s, self.t, self.n, dims=3)
         out = np.empty((math.prod(lead), 3))
         _to_world_rows(*rows, out)
         return out.reshape(lead + (3,))
@@ -349,8 +367,10 @@ def reflect(w: np.ndarray, n: np.ndarray | None = None) -> np.ndarray:
     ``reflect(w, n) = 2 (w . n) n - w``; both ``w`` and the result point away
     from the surface.
     """
+    w = _vec3("w", w)
     if n is None:
         return np.stack([-w[..., 0], -w[..., 1], w[..., 2]], axis=-1)
+    n = _vec3("n", n)
     return 2.0 * dot(w, n)[..., None] * n - w
 
 
@@ -366,7 +386,7 @@ def half_vector(wo: np.ndarray, wi: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     h : (..., 3) float
     valid : (...) bool
     """
-    lead, (wo, wi) = as_rows(wo, wi, dims=3)
+    lead, (wo, wi) = as_rows(_vec3("wo", wo), _vec3("wi", wi), dims=3)
     m = math.prod(lead)
     h = np.empty((m, 3))
     valid = np.empty(m, dtype=np.bool_)

@@ -105,6 +105,9 @@ def sobol(n: int, d: int, rng: np.random.Generator) -> np.ndarray:
     pick power-of-two chunks.
     """
     n, d = _shape(n, d)
+    if d > qmc.Sobol.MAXDIM:
+        # scipy's own message does not name the argument.
+        raise ValueError(f"d must be at most {qmc.Sobol.MAXDIM} for sobol points (scipy's direction numbers), got {d}")
     engine = qmc.Sobol(d, scramble=True, seed=rng)
     with warnings.catch_warnings():
         # scipy warns on non-power-of-two n; the docstring states the trade-off.

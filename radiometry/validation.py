@@ -98,9 +98,9 @@ def _all_finite_bits(bits):
     return not bad
 
 
-def as_vectors(name: str, value, *, dim: int = 3) -> np.ndarray:
-    """Convert ``value`` to finite float64 vectors of shape ``(..., dim)``."""
-    arr = as_array(name, value)
+def as_vectors(name: str, value, *, dim: int = 3, finite: bool = True) -> np.ndarray:
+    """Convert ``value`` to float64 vectors of shape ``(..., dim)``, finite unless ``finite=False``."""
+    arr = as_array(name, value, finite=finite)
     if arr.ndim == 0 or arr.shape[-1] != dim:
         raise ValueError(
             f"{name} must have shape (..., {dim}), got shape {arr.shape}"

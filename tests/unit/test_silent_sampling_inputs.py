@@ -202,3 +202,10 @@ def test_allocator_settings_beyond_a_c_int_are_errors(kw):
     # ctypes would wrap 4 GiB to 0, which mallopt accepts and reports as success.
     with pytest.raises(ValueError, match=next(iter(kw))):
         retain_freed_memory(**kw)
+
+
+def test_sobol_dimension_limit_names_the_argument():
+    from scipy.stats import qmc
+
+    with pytest.raises(ValueError, match=rf"d must be at most {qmc.Sobol.MAXDIM} for sobol points"):
+        samplers.points("sobol", 4, qmc.Sobol.MAXDIM + 1, 0)
