@@ -102,7 +102,7 @@ class _StoreTrueOnce(_GivenOnce, argparse._StoreTrueAction):
 
 
 class _Parser(argparse.ArgumentParser):
-    """argparse with the lab's rules: negative vectors are values, single flags are single."""
+    """argparse with the lab's rules: negative vectors are values, single flags are single, errors are one line."""
 
     def __init__(self, *args, **kwargs):
         kwargs.setdefault("formatter_class", argparse.RawDescriptionHelpFormatter)
@@ -112,6 +112,10 @@ class _Parser(argparse.ArgumentParser):
         self.register("action", None, _StoreOnce)
         self.register("action", "store", _StoreOnce)
         self.register("action", "store_true", _StoreTrueOnce)
+
+    def error(self, message):
+        # One line, like every other bad input; the usage is one `--help` away.
+        self.exit(2, f"{self.prog}: error: {message} (see `{self.prog} --help`)\n")
 
 
 def _cap(verb: str, option: str, value: int) -> int:

@@ -138,20 +138,21 @@ def _start(tmp_path, spp: str, cap: int):
     return proc, out
 
 
-def _peak_rss(pid: int) -> int:
-    """VmHWM (peak resident set) of a running process, bytes."""
+def _peak_rss(pid: int) -> int | None:
+    """VmHWM (peak resident set) of a running process, bytes; None once it has exited (a zombie has none)."""
     for line in Path(f"/proc/{pid}/status").read_text().splitlines():
         if line.startswith("VmHWM:"):
             return int(line.split()[1]) * 1024
-    raise AssertionError("no VmHWM")
+    return None
 
 
 def test_huge_spp_is_refused_up_front(tmp_path):
-    # 1e8 spp: the per-pixel point set alone would be 5.2 GiB.
+    # 1e8 spp: the per-pixel point set alone would be 5.2 GiB; the CLI's cap (2^20) refuses it first.
     proc, out = _start(tmp_path, "100000000", 3 << 30)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 2, err
-    assert err.count("\n") == 1 and err.startswith("radiometry render: error: spp = 100000000 needs"), err
+    assert err.count("\n") == 1 and err.startswith("radiometry render: error: argument --spp: "), err
+    assert "1,048,576" in err, err
     assert not out.exists()
 
 
@@ -169,9 +170,12 @@ def test_huge_render_from_the_cli_runs_in_bounded_memory(tmp_path):
     while time.monotonic() < deadline and proc.poll() is None:
         time.sleep(0.5)
         try:
-            peak = max(peak, _peak_rss(proc.pid))
+            rss = _peak_rss(proc.pid)
         except (FileNotFoundError, ProcessLookupError):
             break
+        if rss is None:
+            break
+        peak = max(peak, rss)
     if proc.poll() is None:
         proc.kill()
         proc.communicate()
