@@ -18,7 +18,11 @@ mirror direction of wo for a glossy lobe, the normal for a diffuse one).
 Below :data:`MIN_LOBE_HITS` the estimate and its error are not to be
 trusted: the checks say so with an :class:`UnseenLobeWarning`, render and
 probe with a note (:func:`unseen_lobe_notes`). Delta models are exact
-and the ``brdf`` estimator samples the lobe itself, so neither is checked.
+and the ``brdf`` estimator samples the lobe itself, so neither is checked;
+nor is a model without a glossy lobe: a blind estimator's weights
+f cos θ / p are then bounded (2 kd for Lambert under uniform sampling), so
+there is no rare sample to miss and the standard error means what it says
+at any N.
 """
 
 from __future__ import annotations
@@ -132,8 +136,9 @@ def expected_lobe_hits(brdf: BRDF, wo: np.ndarray, estimator: str, samples: int)
 def unseen_lobe_note(brdf: BRDF, wo: np.ndarray, estimator: str, samples: int, *, what: str) -> str | None:
     """Why ``estimator`` is expected to miss the lobe at some of ``wo``, or None.
 
-    Directions below the horizon (where ρ = 0) and delta models are not
-    checked, nor any estimator outside :data:`BLIND_ESTIMATORS`.
+    Directions below the horizon (where ρ = 0), delta models and models
+    without a glossy lobe are not checked, nor any estimator outside
+    :data:`BLIND_ESTIMATORS`.
 
     Parameters
     ----------
@@ -148,7 +153,7 @@ def unseen_lobe_note(brdf: BRDF, wo: np.ndarray, estimator: str, samples: int, *
         A message naming the model, its parameters, the estimator, the
         expected lobe hits and the remedy.
     """
-    if estimator not in BLIND_ESTIMATORS or brdf.is_delta:
+    if not _checked(brdf, estimator):
         return None
     up = wo[:, 2] > 0
     if not np.any(up):
@@ -161,6 +166,11 @@ def unseen_lobe_note(brdf: BRDF, wo: np.ndarray, estimator: str, samples: int, *
     theta = float(np.degrees(np.arccos(np.clip(wo[up][worst, 2], -1.0, 1.0))))
     where = f"at θ = {theta:.4g}°" if len(hits) == 1 else f"at {int(np.count_nonzero(low))} of {len(hits)} directions (fewest at θ = {theta:.4g}°)"
     return _message(brdf, estimator, samples, float(hits[worst]), where, what)
+
+
+def _checked(brdf: BRDF, estimator: str) -> bool:
+    """Whether ``estimator`` can miss a lobe of ``brdf``: a blind estimator and a glossy, non-delta model."""
+    return estimator in BLIND_ESTIMATORS and not brdf.is_delta and bool(brdf.flags & Flags.GLOSSY)
 
 
 def warn_unseen_lobe(brdf: BRDF, wo: np.ndarray, estimator: str, samples: int, *, what: str) -> str | None:
@@ -182,7 +192,7 @@ def mean_lobe_hits(brdf: BRDF, estimator: str, samples: int) -> float:
 
 def warn_unseen_lobe_mean(brdf: BRDF, estimator: str, samples: int, *, what: str) -> str | None:
     """:func:`warn_unseen_lobe` for :func:`mean_lobe_hits` (wo drawn cosine-weighted)."""
-    if estimator not in BLIND_ESTIMATORS or brdf.is_delta:
+    if not _checked(brdf, estimator):
         return None
     hits = mean_lobe_hits(brdf, estimator, samples)
     if hits >= MIN_LOBE_HITS:

@@ -19,10 +19,12 @@ from radiometry.brdfs import BRDF, MODELS, Flags
 from radiometry.checks import albedo
 from radiometry.cli import main
 from radiometry.coverage import (
+    BLIND_ESTIMATORS,
     MIN_LOBE_HITS,
     UnseenLobeWarning,
     cone_mass,
     expected_lobe_hits,
+    unseen_lobe_note,
     unseen_lobe_notes,
 )
 from radiometry.frames import spherical_direction
@@ -255,3 +257,14 @@ def test_cli_probe_note_in_json(capsys, tmp_path):
     assert f"radiometry probe: note: {notes[0]}" in err
     assert main(argv + ["--estimator", "brdf"]) == 0
     assert _lobe_notes(json.loads(capsys.readouterr().out)["notes"]) == []
+
+
+@pytest.mark.parametrize("estimator", BLIND_ESTIMATORS)
+@pytest.mark.parametrize("samples", [1, 4, 16])
+def test_a_diffuse_model_has_no_lobe_to_miss(estimator, samples):
+    # Lambert's weights f cos / p are bounded (2 kd under uniform sampling): even 4 samples are an honest,
+    # noisy estimate, not a blind one (the bench's 4-spp uniform renders of a Lambert dome noted it before).
+    wo = np.array([[0.0, 0.0, 1.0]])
+    assert unseen_lobe_note(MODELS["lambert"](kd=0.8), wo, estimator, samples, what="albedo") is None
+    assert unseen_lobe_note(MODELS["ward"](kd=0.8, ks=0.1, alpha_x=1e-4, alpha_y=1e-4), wo, estimator, samples,
+                            what="albedo") is not None
