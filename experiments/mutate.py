@@ -69,35 +69,43 @@ TEST_MAP: dict[str, list[str]] = {
             f"tests/unit/test_checks.py tests/statistical/test_brdf_properties.py -k '{k}'",
         ]
         for module, k, extra in [
-            ("base", "lambert or ggx or mirror or blinn", ""),
-            ("lambert", "lambert", ""),
-            ("mirror", "mirror", ""),
-            ("phong", "phong", "tests/unit/test_brdf_phong.py"),
-            ("microfacet", "ggx or beckmann or microfacet", "tests/unit/test_brdf_microfacet.py"),
-            ("ward", "ward", "tests/unit/test_brdf_microfacet.py"),
-            ("ashikhmin_shirley", "ashikhmin", ""),
+            ("base", "lambert or ggx or mirror or blinn", "tests/unit/test_declared_range_ends.py"),
+            ("lambert", "lambert", "tests/unit/test_declared_range_ends.py"),
+            ("mirror", "mirror", "tests/unit/test_declared_range_ends.py tests/unit/test_unseen_lobe.py"),
+            ("phong", "phong", "tests/unit/test_brdf_phong.py tests/unit/test_declared_range_ends.py"),
+            ("microfacet", "ggx or beckmann or microfacet",
+             "tests/unit/test_brdf_microfacet.py tests/unit/test_fresnel_schlick.py "
+             "tests/unit/test_declared_range_ends.py"),
+            ("ward", "ward", "tests/unit/test_brdf_microfacet.py tests/unit/test_ward_tiny_roughness.py "
+                             "tests/unit/test_declared_range_ends.py"),
+            ("ashikhmin_shirley", "ashikhmin", "tests/unit/test_fresnel_schlick.py "
+                                               "tests/unit/test_declared_range_ends.py"),
         ]
     },
     "radiometry/estimators.py": [
         ("tests/unit/test_kernel_inputs.py tests/unit/test_surface_point_shapes.py "
          "tests/unit/test_ambient_and_inside_convex.py tests/unit/test_shade_batches.py"),
+        "tests/unit/test_mis_weights.py tests/unit/test_delta_light_cosine.py tests/unit/test_tangent_sources.py",
         "tests/unit/test_hemispherical.py",
         "tests/statistical/test_estimators.py -k 'not converges_faster'",
     ],
     "radiometry/lights.py": [
-        "tests/unit/test_lights.py tests/unit/test_light_defaults.py tests/unit/test_illumination.py",
+        ("tests/unit/test_lights.py tests/unit/test_light_defaults.py tests/unit/test_illumination.py "
+         "tests/unit/test_delta_light_cosine.py tests/unit/test_radiance_range.py tests/unit/test_envmap_alpha.py"),
         "tests/unit/test_hemispherical.py tests/unit/test_brdf_phong.py",
     ],
     "radiometry/rays.py": [
         ("tests/unit/test_rays.py tests/unit/test_spawn_side.py tests/unit/test_shadow_ray_batches.py "
          "tests/unit/test_embree.py"),
+        "tests/robustness/test_scene_extent.py",
     ],
     "radiometry/checks.py": [
         "tests/unit/test_cli_checks.py",
-        "tests/unit/test_checks.py",
+        "tests/unit/test_checks.py tests/unit/test_reciprocity_tolerance.py tests/unit/test_stability_references.py",
     ],
     "radiometry/fit.py": [
-        "tests/unit/test_fit.py tests/unit/test_fit_timing.py -k 'not recovers and not waic'",
+        ("tests/unit/test_fit.py tests/unit/test_fit_timing.py tests/unit/test_fit_prior_box.py "
+         "tests/unit/test_fit_goodness.py -k 'not recovers and not waic'"),
         "tests/unit/test_fit.py -k 'recovers or waic'",
     ],
 }
