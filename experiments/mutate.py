@@ -71,15 +71,15 @@ TEST_MAP: dict[str, list[str]] = {
         for module, k, extra in [
             ("base", "lambert or ggx or mirror or blinn", "tests/unit/test_declared_range_ends.py"),
             ("lambert", "lambert", "tests/unit/test_declared_range_ends.py"),
-            ("mirror", "mirror", "tests/unit/test_declared_range_ends.py tests/unit/test_unseen_lobe.py"),
+            ("mirror", "mirror", "tests/unit/test_mirror_horizon.py tests/unit/test_declared_range_ends.py"),
             ("phong", "phong", "tests/unit/test_brdf_phong.py tests/unit/test_declared_range_ends.py"),
             ("microfacet", "ggx or beckmann or microfacet",
              "tests/unit/test_brdf_microfacet.py tests/unit/test_fresnel_schlick.py "
              "tests/unit/test_declared_range_ends.py"),
             ("ward", "ward", "tests/unit/test_brdf_microfacet.py tests/unit/test_ward_tiny_roughness.py "
                              "tests/unit/test_declared_range_ends.py"),
-            ("ashikhmin_shirley", "ashikhmin", "tests/unit/test_fresnel_schlick.py "
-                                               "tests/unit/test_declared_range_ends.py"),
+            ("ashikhmin_shirley", "ashikhmin", "tests/unit/test_ashikhmin_shirley_formula.py "
+                                               "tests/unit/test_fresnel_schlick.py tests/unit/test_declared_range_ends.py"),
         ]
     },
     "radiometry/estimators.py": [
